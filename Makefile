@@ -1,0 +1,70 @@
+# The course's commands. `make book` and `make test` are the two an instructor
+# needs on a fresh clone; each sets up what it needs itself.
+
+PYTHON     ?= python3.11
+VENV       := .venv
+PY         := $(VENV)/bin/python
+STAMP      := $(VENV)/.requirements-installed
+ASSIGNMENT ?= so3-exp-log
+DEBS       := chromium bubblewrap
+JB_FLAGS   := -W -n --keep-going
+
+.PHONY: help venv debs book book-clean test lint release autograde feedback grades bench clean
+
+help:
+	@echo "make book       build the HTML book into _build/html"
+	@echo "make test       lint + the whole test suite (builds the book first)"
+	@echo "make release    student version of ASSIGNMENT into grader/release/"
+	@echo "make autograde  grade every submission under grader/submitted/"
+	@echo "make feedback   feedback HTML per student under grader/feedback/"
+	@echo "make grades     grader/grades.csv and grader/grades-by-question.csv"
+	@echo "make bench      benchmarks; table in bench/RESULTS.md"
+
+# The virtual environment, (re)built whenever requirements.txt changes.
+$(STAMP): requirements.txt
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	@touch $@
+
+venv: $(STAMP)
+
+# Debian packages the tests need: chromium (browser test), bubblewrap (grading sandbox).
+debs:
+	@missing=""; for p in $(DEBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+book: $(STAMP)
+	$(VENV)/bin/jupyter-book build . $(JB_FLAGS)
+
+book-clean:
+	rm -rf _build
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check solutions tests grader bench
+
+test: $(STAMP) debs lint book
+	$(PY) -m pytest
+
+release: $(STAMP)
+	$(PY) grader/course.py release $(ASSIGNMENT)
+
+autograde: $(STAMP) debs
+	$(PY) grader/course.py autograde $(ASSIGNMENT)
+
+feedback: $(STAMP)
+	$(PY) grader/course.py feedback $(ASSIGNMENT)
+
+grades: $(STAMP)
+	$(PY) grader/course.py grades
+
+bench: $(STAMP)
+	$(PY) bench/run.py
+
+clean: book-clean
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis tests/artifacts
