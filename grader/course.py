@@ -1,0 +1,285 @@
+"""Instructor commands of the course, on top of nbgrader's API (instructors only).
+
+    python grader/course.py release   [assignment]  student version -> grader/release/<a>/
+    python grader/course.py autograde [assignment]  grade grader/submitted/<student>/<a>/
+    python grader/course.py feedback  [assignment]  HTML -> grader/feedback/<student>/<a>/
+    python grader/course.py grades    [assignment]  grader/grades.csv, grades-by-question.csv
+
+The configuration (folders, gradebook URL, kernel, timeouts) is read from
+``grader/nbgrader_config.py`` next to this file; nothing here overrides it, so a different
+kernel or kernel manager (for instance a sandbox) is set there alone. ``autograde`` grades one
+student per call of nbgrader's autograder, so a broken submission costs only itself; it prints a
+line per student and, at the end, every submission that could not be graded (exit status 1 if
+there is one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import os
+import re
+import shutil
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from nbgrader.api import Gradebook, MissingEntry
+from nbgrader.apps.api import NbGraderAPI
+from nbgrader.coursedir import CourseDirectory
+from nbgrader.plugins.export import CsvExportPlugin
+from sqlalchemy.exc import SAWarning
+from traitlets.config import Config
+from traitlets.config.loader import PyFileConfigLoader
+
+GRADER = Path(__file__).resolve().parent
+DEFAULT_ASSIGNMENT = "so3-exp-log"
+GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
+
+
+def load_config() -> Config:
+    """The course's nbgrader configuration (grader/nbgrader_config.py)."""
+    return PyFileConfigLoader("nbgrader_config.py", path=str(GRADER)).load_config()
+
+
+class Course:
+    """The course folders and gradebook, as configured, and nbgrader's API on them."""
+
+    def __init__(self, config: Config | None = None) -> None:
+        self.config = config if config is not None else load_config()
+        self.coursedir = CourseDirectory(config=self.config)
+        self.api = NbGraderAPI(coursedir=self.coursedir, config=self.config)
+        self.api.log.setLevel(logging.WARNING)
+        self.root = Path(self.coursedir.root)
+
+    def folder(self, name: str) -> Path:
+        """One of the configured folders (release, submitted, autograded, feedback, source)."""
+        return self.root / getattr(self.coursedir, f"{name}_directory")
+
+    def gradebook(self) -> Gradebook:
+        return Gradebook(self.coursedir.db_url, self.coursedir.course_id)
+
+    def submitted_students(self, assignment: str) -> list[str]:
+        """Students with a folder grader/submitted/<student>/<assignment>/, sorted."""
+        submitted = self.folder("submitted")
+        if not submitted.is_dir():
+            return []
+        return sorted(p.name for p in submitted.iterdir() if (p / assignment).is_dir())
+
+    def notebook_names(self, assignment: str) -> list[str]:
+        with self.gradebook() as gb:
+            return [nb.name for nb in gb.find_assignment(assignment).notebooks]
+
+    def status(self, assignment: str, student: str) -> str:
+        """graded (every notebook autograded), ungraded (submitted, not graded) or missing."""
+        if not (self.folder("submitted") / student / assignment).is_dir():
+            return MISSING
+        autograded = self.folder("autograded") / student / assignment
+        names = self.notebook_names(assignment)
+        if names and all((autograded / f"{name}.ipynb").is_file() for name in names):
+            return GRADED
+        return UNGRADED
+
+    # -- the four commands ---------------------------------------------------------------
+
+    def release(self, assignment: str) -> int:
+        """Student version into the release folder; the assignment is put in the gradebook."""
+        source = self.folder("source") / assignment
+        if not source.is_dir():
+            print(f"no source folder {source}", file=sys.stderr)
+            return 1
+        result = self.api.generate_assignment(assignment, force=True, create=True)
+        if not result["success"]:
+            print(result.get("log", ""), result.get("error", ""), sep="\n", file=sys.stderr)
+            print(f"release of {assignment} failed", file=sys.stderr)
+            return 1
+        with self.gradebook() as gb:
+            points = gb.find_assignment(assignment).max_score
+        out = self.folder("release") / assignment
+        print(f"released {assignment} ({points:g} points) into {out.relative_to(self.root)}")
+        return 0
+
+    def autograde(self, assignment: str) -> int:
+        """Grade every submission of the assignment, one student at a time."""
+        students = self.submitted_students(assignment)
+        if not students:
+            print(f"no submissions under {self.folder('submitted')}/<student>/{assignment}/")
+            return 0
+        with self.gradebook() as gb:
+            try:
+                gb.find_assignment(assignment)
+            except MissingEntry:
+                print(
+                    f"{assignment} is not in the gradebook: run `course.py release` first",
+                    file=sys.stderr,
+                )
+                return 1
+            known = {student.id for student in gb.students}
+        broken: list[tuple[str, str]] = []
+        for number, student in enumerate(students, start=1):
+            if student not in known:
+                print(f"warning: unknown student {student!r}: adding to the gradebook")
+            start = time.monotonic()
+            result = self.api.autograde(assignment, student, force=True, create=True)
+            seconds = time.monotonic() - start
+            status = self.status(assignment, student) if result["success"] else UNGRADED
+            prefix = f"[{number}/{len(students)}] {student}:"
+            if status == GRADED:
+                with self.gradebook() as gb:
+                    submission = gb.find_submission(assignment, student)
+                    score, max_score = submission.score, submission.max_score
+                print(f"{prefix} graded, {score:g}/{max_score:g} points ({seconds:.1f} s)")
+            else:
+                reason = _last_error(result)
+                broken.append((student, reason))
+                print(f"{prefix} COULD NOT BE GRADED ({seconds:.1f} s): {reason}")
+        print(f"graded {len(students) - len(broken)} of {len(students)} submissions")
+        if broken:
+            print(f"{len(broken)} submission(s) could not be graded:")
+            for student, reason in broken:
+                print(f"  {student}: {reason}")
+            return 1
+        return 0
+
+    def feedback(self, assignment: str) -> int:
+        """Feedback HTML for every autograded submission (hidden tests stripped by the config)."""
+        students = [
+            s for s in self.submitted_students(assignment) if self.status(assignment, s) == GRADED
+        ]
+        failed = []
+        for student in students:
+            result = self.api.generate_feedback(assignment, student, force=True)
+            if result["success"]:
+                print(f"{student}: feedback written")
+            else:
+                failed.append(student)
+                print(f"{student}: feedback FAILED: {_last_error(result)}")
+        out = self.folder("feedback")
+        print(
+            f"feedback for {len(students) - len(failed)} student(s) under "
+            f"{out.relative_to(self.root)}/<student>/{assignment}/"
+        )
+        return 1 if failed else 0
+
+    def grades(self, assignment: str | None) -> int:
+        """grades.csv (nbgrader's CSV export, plus a status column) and grades-by-question.csv."""
+        totals = GRADER / "grades.csv"
+        by_question = GRADER / "grades-by-question.csv"
+        with self.gradebook() as gb:
+            exporter = CsvExportPlugin(config=self.config)
+            exporter.to = str(totals)
+            if assignment:
+                exporter.assignment = [assignment]
+            exporter.export(gb)
+            assignments = [a.name for a in gb.assignments if assignment in (None, a.name)]
+            rows = []
+            for name in assignments:
+                for student in sorted(s.id for s in gb.students):
+                    status = self.status(name, student)
+                    try:
+                        submission = gb.find_submission(name, student)
+                    except MissingEntry:
+                        submission = None
+                    for notebook in gb.find_assignment(name).notebooks:
+                        grades = {}
+                        if submission is not None:
+                            for submitted in submission.notebooks:
+                                if submitted.name == notebook.name:
+                                    grades = {g.name: g for g in submitted.grades}
+                        for cell in notebook.grade_cells:
+                            grade = grades.get(cell.name)
+                            score = _score(grade.score if grade else None, status)
+                            rows.append(
+                                [
+                                    student,
+                                    name,
+                                    notebook.name,
+                                    cell.name,
+                                    score,
+                                    f"{cell.max_score:g}",
+                                    status,
+                                ]
+                            )
+        _add_status_column(totals, self)
+        with by_question.open("w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(
+                ["student", "assignment", "notebook", "grade_id", "score", "max_score", "status"]
+            )
+            writer.writerows(rows)
+        print(f"wrote {totals.relative_to(self.root)} and {by_question.relative_to(self.root)}")
+        return 0
+
+
+def _score(score: float | None, status: str) -> str:
+    """A score as written in the CSV files: the number only for a graded submission."""
+    if status != GRADED:
+        return status
+    return f"{score or 0:g}"
+
+
+def _add_status_column(path: Path, course: Course) -> None:
+    """Add a status column to nbgrader's export; scores of ungraded submissions become text."""
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        return
+    fields = [*rows[0].keys(), "status"]
+    for row in rows:
+        status = course.status(row["assignment"], row["student_id"])
+        row["status"] = status
+        if status != GRADED:
+            for key in ("raw_score", "late_submission_penalty", "score"):
+                row[key] = status
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _last_error(result: dict) -> str:
+    """The most telling line of a failed nbgrader call: the last exception it logged."""
+    text = "\n".join([result.get("log") or "", result.get("error") or ""])
+    exceptions = [
+        match.group(1).strip()
+        for match in re.finditer(r"^\s*((?:[\w.]+\.)?\w*(?:Error|Exception)\b.*)$", text, re.M)
+        if "NbGraderException" not in match.group(1)
+    ]
+    if exceptions:
+        return exceptions[-1][:300]
+    errors = [
+        line.split("[ERROR]", 1)[1].strip() for line in text.splitlines() if "[ERROR]" in line
+    ]
+    return errors[0] if errors else "unknown error (see the nbgrader log)"
+
+
+def _put_own_scripts_on_path() -> None:
+    """nbgrader's gradebook runs the ``alembic`` command: find it next to this interpreter."""
+    scripts = str(Path(sys.executable).parent)
+    if shutil.which("alembic") is None:
+        os.environ["PATH"] = scripts + os.pathsep + os.environ.get("PATH", "")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Instructor commands of the course.")
+    parser.add_argument("command", choices=["release", "autograde", "feedback", "grades"])
+    parser.add_argument(
+        "assignment",
+        nargs="?",
+        default=None,
+        help=f"assignment name (default {DEFAULT_ASSIGNMENT}; for grades: every assignment)",
+    )
+    args = parser.parse_args(argv)
+    _put_own_scripts_on_path()
+    warnings.filterwarnings("ignore", category=SAWarning)  # nbgrader's, on a failed submission
+    course = Course()
+    if args.command == "grades":
+        return course.grades(args.assignment)
+    assignment = args.assignment or DEFAULT_ASSIGNMENT
+    return getattr(course, args.command)(assignment)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,777 @@
+"""Write the nbgrader source notebook of the exercise ``so3-exp-log``.
+
+This script is the one place the notebook ``notebooks/so3-exp-log/so3_exp_log.ipynb`` comes
+from: cell texts, nbgrader cell metadata (solution, locked, grade cells with points and
+grade ids) and the hidden tests. The expected values of the hidden tests are computed here
+with the reference module ``solutions`` and embedded as base64 text of zlib-compressed ``.npy``
+arrays, so the student's kernel never imports or reads ``solutions``.
+
+    python grader/make_assignment.py            # (re)write the source notebook
+    python grader/make_assignment.py --check    # exit 1 if the committed notebook is stale
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import contextlib
+import io
+import sys
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import nbformat
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+ASSIGNMENT = "so3-exp-log"
+NOTEBOOK = ROOT / "notebooks" / ASSIGNMENT / "so3_exp_log.ipynb"
+SEED = 20260514
+
+BOOK_SO3 = '"SO(3) and so(3)" (`book/so3.md`)'
+BOOK_RODRIGUES = '"Rodrigues\' formula" (`book/rodrigues.md`)'
+BOOK_LOG = '"The logarithm" (`book/logarithm.md`)'
+
+
+def pack(array: np.ndarray) -> str:
+    """float64 array -> base64 text of the zlib-compressed ``.npy`` bytes (decoded by unpack)."""
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array, dtype="<f8"), allow_pickle=False)
+    return base64.b64encode(zlib.compress(buffer.getvalue(), 9)).decode("ascii")
+
+
+def unpack(text: str) -> np.ndarray:
+    """Inverse of pack (the notebook's grading helpers hold the same function)."""
+    raw = zlib.decompress(base64.b64decode(text))
+    return np.load(io.BytesIO(raw), allow_pickle=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Cell texts
+# --------------------------------------------------------------------------------------------
+
+HELPERS = '''\
+"""Grading helpers (read-only). They call your functions and compare what they return; they
+contain no solution. Each call of one of your functions may take at most CALL_TIME_LIMIT
+seconds. Warnings and text printed to stderr inside your functions are captured here, so they
+cannot fail a test by themselves (NaN, an exception or a wrong number does)."""
+
+import base64
+import contextlib
+import io
+import signal
+import warnings
+import zlib
+
+import numpy as np
+
+CALL_TIME_LIMIT = 2.0  # seconds per call of one of your functions
+
+
+class CheckError(AssertionError):
+    """A failed check, shown as one message (no traceback)."""
+
+    def _render_traceback_(self):
+        return [f"CheckError: {self}"]
+
+
+class _CallTimeout(BaseException):
+    """Raised by the alarm signal inside a call that takes too long."""
+
+
+def _raise_timeout(signum, frame):
+    raise _CallTimeout()
+
+
+def unpack(text):
+    """base64 text of a zlib-compressed .npy file -> float64 array."""
+    raw = zlib.decompress(base64.b64decode(text))
+    return np.load(io.BytesIO(raw), allow_pickle=False)
+
+
+def _show(x):
+    """An input, printed so that it can be pasted back (shortest round-trip digits)."""
+    text = np.array2string(np.asarray(x), separator=", ", floatmode="unique", max_line_width=110)
+    return f"np.array({text})"
+
+
+def _call(func, x, shape):
+    """Return (value, problem): func(x) as a float array of the given shape, or what went wrong."""
+    previous = signal.signal(signal.SIGALRM, _raise_timeout)
+    try:
+        with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):
+            warnings.simplefilter("always")
+            signal.setitimer(signal.ITIMER_REAL, CALL_TIME_LIMIT)
+            try:
+                value = func(np.array(x, dtype=float))
+                value = np.asarray(value, dtype=float)
+            finally:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+    except _CallTimeout:
+        return None, f"did not return within {CALL_TIME_LIMIT:g} s (an endless loop?)"
+    except Exception as error:  # the student's exception is the finding, not a crash
+        return None, f"raised {type(error).__name__}: {error}"
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+    if value.shape != tuple(shape):
+        return None, f"returned an array of shape {value.shape} (expected {tuple(shape)})"
+    if not np.all(np.isfinite(value)):
+        return None, "returned NaN or infinity"
+    return value, None
+
+
+def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=None, hint=""):
+    """Compare func(x) with the expected value for every input x.
+
+    An input passes when max |func(x) - expected| <= atol + rtol * max |expected| (with
+    either_sign[i] true, -expected is accepted too). The message of a failure names the
+    function, the regime, the worst input and the size of the error.
+    """
+    inputs = np.asarray(inputs, dtype=float)
+    expected = np.asarray(expected, dtype=float)
+    failures = []  # (badness, what happened, input index)
+    for i in range(len(inputs)):
+        value, problem = _call(func, inputs[i], expected[i].shape)
+        if problem is not None:
+            failures.append((np.inf, f"the function {problem}", i))
+            if "did not return" in problem:
+                break  # one endless loop is enough; do not wait for every input
+            continue
+        error = np.max(np.abs(value - expected[i]))
+        if either_sign is not None and either_sign[i]:
+            error = min(error, np.max(np.abs(value + expected[i])))
+        allowed = atol + rtol * np.max(np.abs(expected[i]))
+        if error > allowed:
+            badness = error / allowed if allowed > 0 else np.inf
+            what = f"the result is off by {error:.2g} (allowed {allowed:.1g})"
+            failures.append((badness, what, i))
+    if failures:
+        badness, what, i = max(failures, key=lambda failure: failure[0])
+        raise CheckError(
+            f"{name}: {regime} {what}; worst input: {_show(inputs[i])} "
+            f"({len(failures)} of {len(inputs)} inputs fail). {hint}"
+        )
+    print(f"{name}: {regime}: all {len(inputs)} inputs pass.")
+'''
+
+SOLUTION_HAT = '''\
+def hat(w):
+    """[w]x, the skew-symmetric matrix with hat(w) @ b == np.cross(w, b)."""
+    ### BEGIN SOLUTION
+    x, y, z = np.asarray(w, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    ### END SOLUTION
+'''
+
+SOLUTION_VEE = '''\
+def vee(W):
+    """The vector w with hat(w) == W, for a skew-symmetric 3x3 matrix W."""
+    ### BEGIN SOLUTION
+    W = np.asarray(W, dtype=float)
+    return 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
+    ### END SOLUTION
+'''
+
+SOLUTION_EXP = '''\
+def exp_so3(w):
+    """Rotation matrix exp([w]x) of a rotation vector w = omega * tau (any length)."""
+    ### BEGIN SOLUTION
+    w = np.asarray(w, dtype=float)
+    tau = np.linalg.norm(w)
+    # sin(tau)/tau and (1 - cos tau)/tau^2 = (sin(tau/2)/(tau/2))^2 / 2, without 0/0 at tau = 0
+    a = np.sinc(tau / np.pi)
+    b = 0.5 * np.sinc(tau / (2.0 * np.pi)) ** 2
+    W = hat(w)
+    return np.eye(3) + a * W + b * (W @ W)
+    ### END SOLUTION
+'''
+
+SOLUTION_LOG = '''\
+def log_so3(R):
+    """Rotation vector w = omega * tau of a rotation matrix R, with the angle tau in [0, pi]."""
+    ### BEGIN SOLUTION
+    R = np.asarray(R, dtype=float)
+    a = vee(0.5 * (R - R.T))  # sin(tau) * omega
+    s = np.linalg.norm(a)
+    c = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
+    tau = np.arctan2(s, c)
+    if c > 0.0:  # tau < pi/2: the skew part is accurate
+        return a * (1.0 + s**2 / 6.0 if s < 1e-4 else tau / s)
+    # tau >= pi/2: the axis from the symmetric part, v_tau * omega omega^T
+    B = 0.5 * (R + R.T) - c * np.eye(3)
+    k = int(np.argmax(np.diag(B)))
+    omega = B[:, k] / np.linalg.norm(B[:, k])
+    if omega @ a < 0.0:
+        omega = -omega
+    return tau * omega
+    ### END SOLUTION
+'''
+
+VISIBLE_HAT = """\
+# Visible tests of hat (0 points: the graded tests are hidden). They use only worked examples.
+a, b = np.array([0.3, -1.2, 2.0]), np.array([1.5, 0.4, -0.7])
+check("hat", "on w = (1, 2, 3)", hat, [[1, 2, 3]], [[[0, -3, 2], [3, 0, -1], [-2, 1, 0]]], atol=0)
+def hat_times_b(w):
+    return hat(w) @ b
+
+
+check("hat", "hat(a) @ b against np.cross(a, b)", hat_times_b, [a], [np.cross(a, b)], atol=1e-15)
+"""
+
+VISIBLE_VEE = """\
+# Visible tests of vee (0 points: the graded tests are hidden).
+check("vee", "on hat((1, 2, 3))", vee, [[[0, -3, 2], [3, 0, -1], [-2, 1, 0]]], [[1, 2, 3]], atol=0)
+W = [[0, -4, -0.25], [4, 0, -0.5], [0.25, 0.5, 0]]
+check("vee", "on hat((0.5, -0.25, 4))", vee, [W], [[0.5, -0.25, 4]], atol=0)
+"""
+
+VISIBLE_EXP = """\
+# Visible tests of exp_so3 (0 points: the graded tests are hidden).
+quarter_turn_z = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+check("exp_so3", "at w = 0", exp_so3, [[0, 0, 0]], [np.eye(3)], atol=1e-15)
+check("exp_so3", "a quarter turn", exp_so3, [[0, 0, np.pi / 2]], [quarter_turn_z], atol=1e-15)
+w = np.array([0.3, -0.5, 0.8])
+
+
+def rotate_own_axis(v):
+    return exp_so3(v) @ v
+
+
+def gram(v):
+    return exp_so3(v).T @ exp_so3(v)
+
+
+check("exp_so3", "exp_so3(w) @ w == w (the axis is fixed)", rotate_own_axis, [w], [w], atol=1e-14)
+check("exp_so3", "R^T R == I", gram, [w], [np.eye(3)], atol=1e-14)
+"""
+
+VISIBLE_LOG = """\
+# Visible tests of log_so3 (0 points: the graded tests are hidden).
+check("log_so3", "at R = I", log_so3, [np.eye(3)], [[0, 0, 0]], atol=1e-15)
+quarter_turn_z = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+check("log_so3", "a quarter turn", log_so3, [quarter_turn_z], [[0, 0, np.pi / 2]], atol=1e-14)
+w = np.array([0.3, -0.5, 0.8])
+
+
+def round_trip(v):
+    return log_so3(exp_so3(v))
+
+
+check("log_so3", "log_so3(exp_so3(w)) == w", round_trip, [w], [w], atol=1e-14)
+"""
+
+# --------------------------------------------------------------------------------------------
+# Hidden tests: inputs, expected values from the reference, tolerances and hints
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class HiddenTest:
+    """One graded cell: a function checked on one regime of inputs."""
+
+    grade_id: str
+    function: str
+    points: int
+    regime: str
+    inputs: np.ndarray
+    atol: float
+    rtol: float = 0.0
+    either_sign: np.ndarray | None = None
+    hint: str = ""
+    expected: np.ndarray = field(init=False)
+
+    def compute_expected(self, reference: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.expected = np.array([reference(x) for x in self.inputs])
+
+    def source(self) -> str:
+        args = [
+            repr(self.function),
+            repr(self.regime),
+            self.function,
+            f'unpack("{pack(self.inputs)}")',
+            f'unpack("{pack(self.expected)}")',
+            f"atol={self.atol!r}",
+        ]
+        if self.rtol:
+            args.append(f"rtol={self.rtol!r}")
+        if self.either_sign is not None:
+            args.append(f'either_sign=unpack("{pack(self.either_sign.astype(float))}")')
+        args.append(f"hint={self.hint!r}")
+        call = "check(\n    " + ",\n    ".join(args) + ",\n)"
+        return (
+            f"# Graded (hidden during the exercise): {self.function} {self.regime}"
+            f" ({self.points} point{'s' if self.points != 1 else ''}).\n"
+            "### BEGIN HIDDEN TESTS\n"
+            f"{call}\n"
+            "### END HIDDEN TESTS"
+        )
+
+
+def unit_vectors(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n random unit vectors, none close to a coordinate axis (all entries >= 0.15 in size)."""
+    out = []
+    while len(out) < n:
+        v = rng.normal(size=3)
+        v /= np.linalg.norm(v)
+        if np.min(np.abs(v)) >= 0.15:
+            out.append(v)
+    return np.array(out)
+
+
+def pi_rotation(axis: Sequence[float]) -> np.ndarray:
+    """The half turn 2 omega omega^T - I about a unit axis (exactly symmetric)."""
+    omega = np.asarray(axis, dtype=float)
+    omega = omega / np.linalg.norm(omega)
+    return 2.0 * np.outer(omega, omega) - np.eye(3)
+
+
+def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR0915
+    """Every hidden test, with inputs from a fixed seed and expected values from the reference."""
+    rng = np.random.default_rng(SEED)
+    axes = unit_vectors(rng, 40)
+    tests: list[HiddenTest] = []
+
+    # hat
+    generic = rng.normal(size=(12, 3)) * rng.choice([0.1, 1.0, 7.0], size=(12, 1))
+    tests.append(
+        HiddenTest(
+            "hat_generic",
+            "hat",
+            2,
+            "for generic vectors",
+            generic,
+            atol=0.0,
+            rtol=1e-15,
+            hint=f"[w]x b must equal w x b; see the course book, chapter {BOOK_SO3}.",
+        )
+    )
+    special = np.array(
+        [
+            [0, 0, 0],
+            [1, 0, 0],
+            [0, 1, 0],
+            [0, 0, 1],
+            [-2, 5, -3],
+            [1e-300, -2e-300, 3e-300],
+            [1e200, -3e150, 2e100],
+        ]
+    )
+    tests.append(
+        HiddenTest(
+            "hat_special",
+            "hat",
+            1,
+            "for zero, coordinate, integer, tiny and huge vectors",
+            special,
+            atol=0.0,
+            rtol=1e-15,
+            hint=f"See the course book, chapter {BOOK_SO3}, the hat map.",
+        )
+    )
+
+    # vee
+    w = rng.normal(size=(12, 3)) * rng.choice([0.1, 1.0, 7.0], size=(12, 1))
+    tests.append(
+        HiddenTest(
+            "vee_generic",
+            "vee",
+            2,
+            "for generic skew-symmetric matrices",
+            np.array([hat(v) for v in w]),
+            atol=0.0,
+            rtol=1e-15,
+            hint=f"vee reads the entries (2,1), (0,2), (1,0) of hat(w); "
+            f"see the course book, chapter {BOOK_SO3}.",
+        )
+    )
+    w = rng.normal(size=(6, 3))
+    noisy = np.array([hat(v) + 1e-14 * rng.normal(size=(3, 3)) for v in w])
+    tests.append(
+        HiddenTest(
+            "vee_rounding",
+            "vee",
+            1,
+            "for skew-symmetric matrices with rounding noise (1e-14)",
+            noisy,
+            atol=1e-13,
+            hint="vee must not fail on matrices skew-symmetric up to rounding.",
+        )
+    )
+
+    # exp_so3
+    angles = rng.uniform(0.05, np.pi - 0.05, size=16)
+    tests.append(
+        HiddenTest(
+            "exp_so3_generic",
+            "exp_so3",
+            3,
+            "for generic rotation vectors (angles 0.05 to pi - 0.05)",
+            axes[:16] * angles[:, None],
+            atol=1e-13,
+            hint=f"w = omega tau has length tau, not 1: divide by |w| (or use the "
+            f"non-unit form); see the course book, chapter {BOOK_RODRIGUES}.",
+        )
+    )
+    tiny = np.array([0.0, 1e-300, 1e-200, 1e-12, 1e-8, 1e-5])
+    tiny_w = np.array(axes[16:22] * tiny[:, None])
+    tiny_w[0] = 0.0
+    tests.append(
+        HiddenTest(
+            "exp_so3_tiny",
+            "exp_so3",
+            2,
+            "for tiny angles (|w| = 0, 1e-300 ... 1e-5)",
+            tiny_w,
+            atol=1e-15,
+            hint=f"sin(tau)/tau and (1 - cos tau)/tau^2 are 0/0 at tau = 0: use their "
+            f"series (or another form without division) for small tau; "
+            f"see the course book, chapter {BOOK_RODRIGUES}.",
+        )
+    )
+    near = np.pi + np.array([-1e-4, -1e-8, 0.0, 1e-8, 1e-4, np.pi])
+    tests.append(
+        HiddenTest(
+            "exp_so3_near_pi",
+            "exp_so3",
+            1,
+            "for angles near pi and 2 pi",
+            axes[22:28] * near[:, None],
+            atol=1e-13,
+            hint=f"See the course book, chapter {BOOK_RODRIGUES}.",
+        )
+    )
+    large = np.array([0.3, 2.5, 4.0, 10.0, 100.0, 1e3, 1e4])
+    tests.append(
+        HiddenTest(
+            "exp_so3_large",
+            "exp_so3",
+            2,
+            "for rotation vectors of non-unit and large length (0.3 ... 1e4)",
+            axes[28:35] * large[:, None],
+            atol=1e-10,
+            hint=f"exp must take any rotation vector: the angle is |w|, the axis "
+            f"w / |w|; see the course book, chapter {BOOK_RODRIGUES}.",
+        )
+    )
+
+    # log_so3
+    angles = rng.uniform(0.05, np.pi - 0.05, size=16)
+    axes = unit_vectors(rng, 40)
+    rotations = np.array([exp_so3(v) for v in axes[:16] * angles[:, None]])
+    tests.append(
+        HiddenTest(
+            "log_so3_generic",
+            "log_so3",
+            3,
+            "for generic rotations (angles 0.05 to pi - 0.05)",
+            rotations,
+            atol=1e-11,
+            hint=f"The angle is arccos((tr R - 1)/2) in radians, the axis from "
+            f"(R - R^T)/2 = sin(tau) [omega]x; see the course book, chapter {BOOK_LOG}.",
+        )
+    )
+    tiny = np.array([0.0, 1e-300, 1e-200, 1e-12, 1e-8])
+    rotations = np.array([exp_so3(v) for v in axes[16:21] * tiny[:, None]])
+    tests.append(
+        HiddenTest(
+            "log_so3_tiny",
+            "log_so3",
+            2,
+            "for tiny angles (0, 1e-300 ... 1e-8)",
+            rotations,
+            atol=1e-18,
+            rtol=1e-7,
+            hint=f"Near tau = 0, tau/sin(tau) is 0/0 and arccos loses half the digits: "
+            f"use tau/sin tau = 1 + tau^2/6 + ... with sin(tau) omega from the skew "
+            f"part; see the course book, chapter {BOOK_LOG}.",
+        )
+    )
+    gaps = np.array([1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14])
+    rotations = np.array([exp_so3(v) for v in axes[21:27] * (np.pi - gaps)[:, None]])
+    tests.append(
+        HiddenTest(
+            "log_so3_near_pi",
+            "log_so3",
+            3,
+            "for rotations within 1e-4 ... 1e-14 of pi",
+            rotations,
+            atol=1e-9,
+            hint=f"Near pi, dividing by 2 sin(tau) divides two tiny numbers: take the "
+            f"axis from the symmetric part (R + R^T)/2 instead; see the course book, "
+            f"chapter {BOOK_LOG}.",
+        )
+    )
+    half_turns = np.array(
+        [
+            pi_rotation(axis)
+            for axis in [
+                [1, 0, 0],
+                [0, 1, 0],
+                [0, 0, 1],
+                [1, 1, 0],
+                [2, 3, 6],
+                [-1, 2, 2],
+                *axes[27:31],
+            ]
+        ]
+    )
+    tests.append(
+        HiddenTest(
+            "log_so3_at_pi",
+            "log_so3",
+            2,
+            "for rotations by exactly pi (either sign of the axis accepted)",
+            half_turns,
+            atol=1e-9,
+            either_sign=np.ones(len(half_turns), dtype=bool),
+            hint=f"At tau = pi, sin(tau) = 0 and R is symmetric: omega omega^T = (R + I)/2, "
+            f"so omega is a nonzero column of (R + I)/2, normalized; see the course "
+            f"book, chapter {BOOK_LOG}.",
+        )
+    )
+    noisy = [
+        np.eye(3) + np.diag([2e-16, 4e-16, 4e-16]),  # trace slightly above 3
+        np.eye(3) * (1.0 + 1e-15),
+        pi_rotation([1, 2, 2]) * (1.0 + 2e-15),  # trace slightly below -1
+        pi_rotation(axes[31]) * (1.0 + 4e-16),
+        pi_rotation([0, 0, 1]) - np.diag([0.0, 0.0, 3e-16]),
+    ]
+    sign_free = [False, False, True, True, True]
+    for axis, angle in zip(axes[32:37], [0.3, 1.2, 2.0, 2.9, np.pi - 1e-9], strict=True):
+        noisy.append(exp_so3(axis * angle) + 1e-15 * rng.normal(size=(3, 3)))
+        sign_free.append(False)
+    tests.append(
+        HiddenTest(
+            "log_so3_rounding",
+            "log_so3",
+            2,
+            "for rotations with rounding noise (trace slightly outside [-1, 3])",
+            np.array(noisy),
+            atol=1e-8,
+            either_sign=np.array(sign_free),
+            hint=f"Rounding can put (tr R - 1)/2 just outside [-1, 1], where arccos is NaN: "
+            f"clip it (or use arctan2); see the course book, chapter {BOOK_LOG}.",
+        )
+    )
+
+    reference = {"hat": hat, "vee": vee, "exp_so3": exp_so3, "log_so3": log_so3}
+    for test in tests:
+        test.compute_expected(reference[test.function])
+    return tests
+
+
+# --------------------------------------------------------------------------------------------
+# The notebook
+# --------------------------------------------------------------------------------------------
+
+
+def _meta(
+    grade_id: str,
+    *,
+    solution: bool = False,
+    grade: bool = False,
+    locked: bool = False,
+    points: int | None = None,
+) -> dict:
+    meta = {
+        "grade": grade,
+        "grade_id": grade_id,
+        "locked": locked,
+        "schema_version": 3,
+        "solution": solution,
+    }
+    if grade:
+        meta["points"] = points or 0
+    return {"nbgrader": meta}
+
+
+def markdown(cell_id: str, text: str) -> nbformat.NotebookNode:
+    cell = nbformat.v4.new_markdown_cell(text, metadata=_meta(cell_id, locked=True))
+    cell.id = cell_id
+    return cell
+
+
+def code(cell_id: str, text: str, **meta: object) -> nbformat.NotebookNode:
+    cell = nbformat.v4.new_code_cell(text.rstrip("\n"), metadata=_meta(cell_id, **meta))
+    cell.id = cell_id
+    return cell
+
+
+INTRO = """\
+# Exercise: the exponential and the logarithm of SO(3)
+
+You write four functions in plain NumPy, each taking a single input:
+
+| function | input | output | book chapter |
+| --- | --- | --- | --- |
+| `hat(w)` | vector, shape (3,) | skew-symmetric matrix [w]x, shape (3, 3) | {so3} |
+| `vee(W)` | skew-symmetric matrix, shape (3, 3) | vector w with hat(w) = W | {so3} |
+| `exp_so3(w)` | rotation vector w = omega tau, any length | rotation matrix (3, 3) | {rod} |
+| `log_so3(R)` | rotation matrix, shape (3, 3) | rotation vector, angle tau in [0, pi] | {log} |
+
+**Points: {total} in total** ({per_function}). Each function is graded on its own, on several
+kinds of input (generic, tiny angles, angles near and at pi, long rotation vectors, matrices
+with rounding noise); the graded tests are hidden. The visible test cells after each function
+check worked examples only (0 points): passing them is necessary, not sufficient.
+
+Rules: write your code between the lines of each answer cell (replace `raise
+NotImplementedError()`), use NumPy only (no SciPy, no `solutions` module), do not rename the
+functions, and do not edit the read-only cells. A function that does not return within a few
+seconds, returns NaN or raises an exception fails the test that called it. Warnings do not
+cost points by themselves.
+
+Before you submit, restart the kernel and run all cells, then run `nbgrader validate
+so3_exp_log.ipynb` in a terminal (see the notebooks README).
+"""
+
+PART_HAT = """\
+## 1. The hat map and its inverse
+
+Read the chapter {so3} of the course book: the section "The hat map" defines [w]x by
+[w]x b = w x b for every b. Write `hat(w)` and its inverse `vee(W)`, which reads the three
+independent entries of a skew-symmetric matrix back into a vector (for an input that is
+skew-symmetric only up to rounding, averaging the pairs of entries is a good choice).
+"""
+
+PART_EXP = """\
+## 2. The exponential: Rodrigues' formula
+
+Read the chapter {rod}, including the section "A non-unit axis". For a rotation vector
+w = omega tau with angle tau = |w| and unit axis omega,
+exp([w]x) = I + sin(tau) W + (1 - cos tau) W^2 with W = [omega]x.
+Your `exp_so3(w)` must work for every w: w = 0, tiny angles (1e-300 and up), angles near and
+beyond pi, and long vectors (|w| = 1e4). Watch the divisions by tau.
+"""
+
+PART_LOG = """\
+## 3. The logarithm
+
+Read the chapter {log}. `log_so3(R)` returns the rotation vector tau omega with tau in
+[0, pi]. The textbook formula, tau = arccos((tr R - 1)/2) and [omega]x = (R - R^T)/(2 sin tau),
+fails in three places that the hidden tests visit: tiny angles (0/0), angles near pi (the axis
+is lost to rounding) and exactly pi (sin tau = 0; either sign of the axis is accepted there), and
+matrices whose trace lies slightly outside [-1, 3] by rounding. Handle each.
+"""
+
+OUTRO = """\
+## Before you submit
+
+1. *Kernel → Restart & Run All*, and read the messages of the visible tests.
+2. In a terminal, in the folder of this notebook: `nbgrader validate so3_exp_log.ipynb`.
+"""
+
+
+def build_notebook(tests: list[HiddenTest]) -> nbformat.NotebookNode:
+    """The source notebook: instructions, answer cells, visible and hidden test cells."""
+    total = sum(test.points for test in tests)
+    per_function = {}
+    for test in tests:
+        per_function[test.function] = per_function.get(test.function, 0) + test.points
+    books = {"so3": BOOK_SO3, "rod": BOOK_RODRIGUES, "log": BOOK_LOG}
+    intro = INTRO.format(
+        total=total,
+        per_function=", ".join(f"`{name}` {points}" for name, points in per_function.items()),
+        **books,
+    )
+    by_function = {name: [t for t in tests if t.function == name] for name in per_function}
+
+    def graded(name: str) -> list[nbformat.NotebookNode]:
+        return [
+            code(t.grade_id, t.source(), grade=True, locked=True, points=t.points)
+            for t in by_function[name]
+        ]
+
+    cells = [
+        markdown("intro", intro),
+        code("grading_helpers", HELPERS, locked=True),
+        markdown("part_hat", PART_HAT.format(**books)),
+        code("hat_answer", SOLUTION_HAT, solution=True),
+        code("hat_visible", VISIBLE_HAT, grade=True, locked=True, points=0),
+        *graded("hat"),
+        code("vee_answer", SOLUTION_VEE, solution=True),
+        code("vee_visible", VISIBLE_VEE, grade=True, locked=True, points=0),
+        *graded("vee"),
+        markdown("part_exp", PART_EXP.format(**books)),
+        code("exp_so3_answer", SOLUTION_EXP, solution=True),
+        code("exp_so3_visible", VISIBLE_EXP, grade=True, locked=True, points=0),
+        *graded("exp_so3"),
+        markdown("part_log", PART_LOG.format(**books)),
+        code("log_so3_answer", SOLUTION_LOG, solution=True),
+        code("log_so3_visible", VISIBLE_LOG, grade=True, locked=True, points=0),
+        *graded("log_so3"),
+        markdown("outro", OUTRO),
+    ]
+    nb = nbformat.v4.new_notebook(cells=cells)
+    nb.metadata = {
+        "kernelspec": {
+            "display_name": "Python 3 (ipykernel)",
+            "language": "python",
+            "name": "python3",
+        },
+        "language_info": {"name": "python"},
+    }
+    nbformat.validate(nb)
+    return nb
+
+
+SOLUTIONS = (SOLUTION_HAT, SOLUTION_VEE, SOLUTION_EXP, SOLUTION_LOG)
+
+
+def failed_checks(tests: list[HiddenTest], solutions: Sequence[str] = SOLUTIONS) -> list[str]:
+    """Messages of the hidden tests that the given answer code fails (run here, no kernel)."""
+    namespace: dict = {}
+    exec(HELPERS, namespace)  # noqa: S102 (this script's own cell texts)
+    for answer in solutions:
+        exec(answer, namespace)  # noqa: S102
+    failures = []
+    with contextlib.redirect_stdout(io.StringIO()):
+        for test in tests:
+            try:
+                exec(test.source(), namespace)  # noqa: S102
+            except namespace["CheckError"] as error:
+                failures.append(f"{test.grade_id}: {error}")
+    return failures
+
+
+def generate() -> nbformat.NotebookNode:
+    """The notebook as this script writes it (expected values from ``solutions``).
+
+    Before the notebook is built, the notebook's own solution is run against the hidden tests:
+    it and the reference must agree, or this raises RuntimeError.
+    """
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from solutions import exp_so3, hat, log_so3, vee
+
+    tests = hidden_tests(hat, vee, exp_so3, log_so3)
+    failures = failed_checks(tests)
+    if failures:
+        raise RuntimeError(
+            "the notebook's solution fails hidden tests whose expected values come from "
+            "solutions/ (one of the two is wrong):\n" + "\n".join(failures)
+        )
+    return build_notebook(tests)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true", help="only compare with the file")
+    args = parser.parse_args(argv)
+    text = nbformat.writes(generate())
+    if args.check:
+        current = NOTEBOOK.read_text() if NOTEBOOK.exists() else ""
+        if current != text:
+            print(f"{NOTEBOOK.relative_to(ROOT)} is stale: run python grader/make_assignment.py")
+            return 1
+        print(f"{NOTEBOOK.relative_to(ROOT)} is up to date")
+        return 0
+    NOTEBOOK.parent.mkdir(parents=True, exist_ok=True)
+    NOTEBOOK.write_text(text)
+    print(f"wrote {NOTEBOOK.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,52 @@
+"""nbgrader configuration of the course (instructors only).
+
+Read by ``grader/course.py`` (and by the ``nbgrader`` command line with
+``--config=grader/nbgrader_config.py``). The course root is the repository root, so paths
+below are relative to it. Environment variables:
+
+- ``SO3_GRADEBOOK_URL``: SQLAlchemy URL of the gradebook (default: SQLite file
+  ``grader/gradebook.db``), e.g. ``postgresql://user@host/so3`` for PostgreSQL.
+- ``SO3_KERNEL_NAME``: Jupyter kernel that runs the submissions while grading (default: the
+  kernel named in the source notebook, ``python3``). A sandboxed kernel is plugged in here, or by
+  setting ``Execute.kernel_manager_class`` / ``KernelManager`` options below.
+- ``SO3_CELL_TIMEOUT``: seconds one cell may run while grading (default 60).
+"""
+
+import os
+from pathlib import Path
+
+from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
+from nbgrader.preprocessors import ClearHiddenTests, GetGrades
+
+c = get_config()  # noqa: F821 (provided by traitlets when it loads this file)
+
+GRADER = Path(__file__).resolve().parent
+ROOT = GRADER.parent
+
+c.CourseDirectory.root = str(ROOT)
+c.CourseDirectory.course_id = "so3-exp-log-course"
+c.CourseDirectory.source_directory = "notebooks"
+c.CourseDirectory.release_directory = "grader/release"
+c.CourseDirectory.submitted_directory = "grader/submitted"
+c.CourseDirectory.autograded_directory = "grader/autograded"
+c.CourseDirectory.feedback_directory = "grader/feedback"
+c.CourseDirectory.solution_directory = "grader/solution"
+c.CourseDirectory.db_url = os.environ.get(
+    "SO3_GRADEBOOK_URL", "sqlite:///" + str(GRADER / "gradebook.db")
+)
+# Only the notebook of the exercise is part of the assignment; nothing else from its folder is
+# copied into the student version.
+c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback", "*.md"]
+
+# Grading: a cell that runs longer than this is interrupted (its cell scores 0, the rest of the
+# notebook still runs). Each call of a student function has its own, shorter limit inside the
+# test cells (CALL_TIME_LIMIT in the notebook's grading helpers).
+c.Execute.timeout = int(os.environ.get("SO3_CELL_TIMEOUT", "60"))
+c.Execute.interrupt_on_timeout = True
+c.Execute.startup_timeout = 120
+if os.environ.get("SO3_KERNEL_NAME"):
+    c.Execute.kernel_name = os.environ["SO3_KERNEL_NAME"]
+
+# Feedback shows the student's code and the messages of the tests, never the hidden tests
+# (nbgrader's default feedback keeps them): strip them before the HTML is written.
+c.GenerateFeedback.preprocessors = [ClearHiddenTests, GetGrades, CSSHTMLHeaderPreprocessor]
