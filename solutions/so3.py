@@ -434,7 +434,7 @@ def _log_block(
         with np.errstate(invalid="ignore", divide="ignore"):
             g = np.divide(tau, np.sqrt(n, out=n), out=n)
         np.negative(g, out=g, where=negative)
-        where = None if all_sym else sym
+        where = True if all_sym else sym
         np.multiply(col0, g, out=out[:, 0], where=where)
         np.multiply(col1, g, out=out[:, 1], where=where)
         np.multiply(col2, g, out=out[:, 2], where=where)

@@ -1,0 +1,343 @@
+"""Accuracy of the reference exp_so3 / log_so3 on the edge cases, against mpmath and SciPy.
+
+The reference is written here, at 50 significant digits, with mpmath only (it shares no code with
+``solutions``):
+
+- ``exp``: Rodrigues' formula ``I + (sin t / t) W + ((1 - cos t)/t**2) W**2`` of the float64
+  rotation vector, taken as exact (every float64 is an exact rational).
+- ``log``: a float64 matrix is (almost) never exactly orthogonal, so "the true rotation vector of
+  R" is defined as the principal logarithm of the rotation nearest to R in the Frobenius norm,
+  the orthogonal polar factor ``Q = R (R^T R)^(-1/2)``, computed at 50 digits by the Newton
+  iteration ``X <- (X + X^-T)/2``. Its logarithm uses the textbook formula
+  ``w = a t / sin t`` (``a = vee((Q - Q^T)/2)``, ``t = atan2(|a|, (tr Q - 1)/2)``), which is exact
+  enough at 50 digits down to ``pi - 1e-12`` (it loses 12 of the 50 digits there); at ``t = pi``
+  (``|a| < 1e-40``) the axis comes from ``(Q + I)/2 = omega omega^T`` and the sign is free.
+  The reference checks itself: ``exp(w_ref)`` equals ``Q`` to 1e-35.
+
+Tolerances are the targets of the reference implementation: exp within 2e-15 (Frobenius) and
+``|R^T R - I| <= 4e-15``; log within ``2e-15 max(1, t)`` (up to sign only at t = pi), relative
+error <= 1e-15 below t = 1e-6, and ``|exp(log R) - R| <= 4e-15``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from solutions import exp_so3, log_so3, log_so3_axis_angle
+
+DPS = 50
+
+# ----------------------------------------------------------------------------------------------
+# mpmath reference (50 digits)
+# ----------------------------------------------------------------------------------------------
+
+
+def _mpf(x: float) -> mpmath.mpf:
+    return mpmath.mpf(float(x))
+
+
+def _mp_hat(v: list) -> mpmath.matrix:
+    return mpmath.matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def mp_rodrigues(v: list) -> mpmath.matrix:
+    """``I + (sin t / t) W + ((1 - cos t)/t**2) W**2``, ``W = hat(v)``, ``t = |v|``, 50 digits."""
+    with mpmath.workdps(DPS):
+        t2 = v[0] ** 2 + v[1] ** 2 + v[2] ** 2
+        if t2 == 0:
+            return mpmath.eye(3)
+        W = _mp_hat(v)
+        t = mpmath.sqrt(t2)
+        return mpmath.eye(3) + (mpmath.sin(t) / t) * W + ((1 - mpmath.cos(t)) / t2) * (W * W)
+
+
+def mp_exp(w: np.ndarray) -> mpmath.matrix:
+    """Rodrigues' formula at 50 digits for the exact float64 rotation vector ``w``."""
+    return mp_rodrigues([_mpf(c) for c in w])
+
+
+def mp_nearest_rotation(R: np.ndarray) -> mpmath.matrix:
+    """Orthogonal polar factor of the float64 matrix ``R`` (the nearest rotation), 50 digits."""
+    with mpmath.workdps(DPS + 10):
+        X = mpmath.matrix([[_mpf(R[i, j]) for j in range(3)] for i in range(3)])
+        for _ in range(60):
+            Y = (X + (X**-1).T) / 2
+            if mpmath.mnorm(Y - X, "f") < mpmath.mpf(10) ** (-(DPS + 5)):
+                X = Y
+                break
+            X = Y
+        else:
+            raise AssertionError("polar iteration did not converge")
+        return X
+
+
+def mp_log(Q: mpmath.matrix) -> tuple[list, bool]:
+    """Principal logarithm of the mpmath rotation ``Q``; second value: angle is pi (sign free)."""
+    with mpmath.workdps(DPS):
+        a = [(Q[2, 1] - Q[1, 2]) / 2, (Q[0, 2] - Q[2, 0]) / 2, (Q[1, 0] - Q[0, 1]) / 2]
+        s = mpmath.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
+        c = (Q[0, 0] + Q[1, 1] + Q[2, 2] - 1) / 2
+        t = mpmath.atan2(s, c)
+        if s > mpmath.mpf(10) ** -40:
+            return [ai * t / s for ai in a], False
+        if c > 0:
+            return a, False  # identity (to 40 digits): w = a
+        S = (Q + mpmath.eye(3)) / 2  # = omega omega^T at t = pi
+        k = max(range(3), key=lambda i: S[i, i])
+        col = [S[i, k] for i in range(3)]
+        n = mpmath.sqrt(sum(x**2 for x in col))
+        return [mpmath.pi * x / n for x in col], True
+
+
+def mp_log_reference(R: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(True rotation vector of float64 ``R`` as 50-digit list, sign free?) with a self-check."""
+    Q = mp_nearest_rotation(R)
+    w, at_pi = mp_log(Q)
+    with mpmath.workdps(DPS):
+        assert mpmath.mnorm(mp_rodrigues(w) - Q, "f") < mpmath.mpf(10) ** -35
+    return np.array(w, dtype=object), at_pi
+
+
+def mp_dist(A: np.ndarray, B) -> float:
+    """Frobenius distance between a float64 array and an mpmath matrix/vector, exactly."""
+    with mpmath.workdps(DPS):
+        if A.ndim == 2:
+            d = sum((_mpf(A[i, j]) - B[i, j]) ** 2 for i in range(3) for j in range(3))
+        else:
+            d = sum((_mpf(A[i]) - B[i]) ** 2 for i in range(3))
+        return float(mpmath.sqrt(d))
+
+
+def mp_round(M: mpmath.matrix) -> np.ndarray:
+    """Round an mpmath 3x3 matrix to float64 entry by entry."""
+    return np.array([[float(M[i, j]) for j in range(3)] for i in range(3)])
+
+
+# ----------------------------------------------------------------------------------------------
+# The edge-case set
+# ----------------------------------------------------------------------------------------------
+
+_rng = np.random.default_rng(20261214)
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+AXES = {
+    "x": np.array([1.0, 0.0, 0.0]),
+    "y": np.array([0.0, 1.0, 0.0]),
+    "z": np.array([0.0, 0.0, 1.0]),
+    "-x": np.array([-1.0, 0.0, 0.0]),
+    "-z": np.array([0.0, 0.0, -1.0]),
+    "near x 1e-8": _unit([1.0, 1e-8, -2e-8]),
+    "near y 1e-12": _unit([3e-13, 1.0, 1e-12]),
+    "near -z 1e-5": _unit([1e-5, -2e-5, -1.0]),
+    "diagonal": _unit([1.0, 1.0, 1.0]),
+    "xy plane": _unit([-0.6, 0.8, 0.0]),
+    **{f"generic {i}": _unit(_rng.normal(size=3)) for i in range(4)},
+}
+
+SMALL_ANGLES = [1e-300, 1e-200, 1e-16, 1e-14, 1e-12, 1e-10, 1e-8, 1e-7, 1e-6]
+MODERATE_ANGLES = [1e-5, 1e-4, 1e-3, 0.1, 0.5, 1.0, math.pi / 2, 2.0, 3.0]
+NEAR_PI_ANGLES = [math.pi - d for d in (1e-4, 1e-6, 1e-8, 1e-10, 1e-12)]
+PAST_PI_ANGLES = [math.pi + 1e-8, 4.0, 5.0, 2 * math.pi - 1e-6, 2 * math.pi]
+LOG_ANGLES = [0.0, *SMALL_ANGLES, *MODERATE_ANGLES, *NEAR_PI_ANGLES, math.pi]
+EXP_ANGLES = [*LOG_ANGLES, *PAST_PI_ANGLES]
+
+EXP_CASES = [(name, tau) for name in AXES for tau in EXP_ANGLES]
+LOG_CASES = [(name, tau) for name in AXES for tau in LOG_ANGLES]
+
+
+def _regime(tau: float) -> str:
+    """Label of the angle range, for the report of the largest error per range."""
+    if tau < 1e-6:
+        return "tiny (tau < 1e-6)"
+    if tau < 1e-3:
+        return "small (1e-6 <= tau < 1e-3)"
+    if tau < math.pi - 1e-5:
+        return "moderate"
+    if tau < math.pi:
+        return "near pi (pi - 1e-4 ... pi - 1e-12)"
+    if tau == math.pi:
+        return "float pi"
+    return "past pi (up to 2 pi)"
+
+
+# ----------------------------------------------------------------------------------------------
+# exp
+# ----------------------------------------------------------------------------------------------
+
+
+def test_exp_matches_mpmath_and_scipy_on_edge_cases(record_property) -> None:
+    ws = np.array([AXES[name] * tau for name, tau in EXP_CASES])
+    R = exp_so3(ws)
+    R_scipy = Rotation.from_rotvec(ws).as_matrix()
+    worst: dict[str, float] = {}
+    for i, (name, tau) in enumerate(EXP_CASES):
+        ref = mp_exp(ws[i])
+        err = mp_dist(R[i], ref)
+        key = _regime(tau)
+        worst[key] = max(worst.get(key, 0.0), err)
+        assert err <= 2e-15, f"exp error {err:.3g} on axis {name}, angle {tau!r}"
+        ortho = np.abs(R[i].T @ R[i] - np.eye(3)).max()
+        assert ortho <= 4e-15, f"R^T R - I = {ortho:.3g} on axis {name}, angle {tau!r}"
+        assert abs(np.linalg.det(R[i]) - 1.0) <= 4e-15
+        # second oracle: SciPy agrees to its own accuracy (both are within 2e-15 of mpmath)
+        assert np.linalg.norm(R[i] - R_scipy[i]) <= 4e-15
+    record_property("exp_max_error_by_regime", worst)
+    print("exp max Frobenius error by regime:", {k: f"{v:.2e}" for k, v in worst.items()})
+
+
+def test_exp_beyond_two_pi_and_huge_norms_is_a_rotation() -> None:
+    ws = np.array([[0.0, 0.0, 7.0], [3.0, -4.0, 12.0], [1e8, 2e8, -3e8], [1e200, -1e200, 5e199]])
+    R = exp_so3(ws)
+    assert np.isfinite(R).all()
+    for Ri in R:
+        assert np.abs(Ri.T @ Ri - np.eye(3)).max() <= 4e-15
+        assert abs(np.linalg.det(Ri) - 1.0) <= 4e-15
+    # 7 about z is 7 - 2 pi about z
+    assert np.linalg.norm(R[0] - exp_so3([0.0, 0.0, 7.0 - 2 * math.pi])) <= 4e-15
+    # modest norms against mpmath
+    for w, Ri in zip(ws[:2], R[:2], strict=True):
+        assert mp_dist(Ri, mp_exp(w)) <= 4e-15
+
+
+# ----------------------------------------------------------------------------------------------
+# log
+# ----------------------------------------------------------------------------------------------
+
+
+def _log_matrices() -> list[tuple[str, float, np.ndarray]]:
+    """Float64 rotations: Rodrigues at 50 digits rounded entrywise, plus 2 e e^T - I in float."""
+    cases = []
+    for name, tau in LOG_CASES:
+        cases.append((name, tau, mp_round(mp_exp(AXES[name] * tau))))
+    for name, e in AXES.items():
+        cases.append((f"2ee^T - I, {name}", math.pi, 2.0 * np.outer(e, e) - np.eye(3)))
+    return cases
+
+
+LOG_MATRICES = _log_matrices()
+
+
+def _check_log(w: np.ndarray, R: np.ndarray, label: str, worst: dict[str, float]) -> None:
+    ref, at_pi = mp_log_reference(R)
+    tau = float(mpmath.sqrt(sum(x**2 for x in ref)))
+    err = mp_dist(w, ref)
+    if at_pi:
+        err = min(err, mp_dist(-w, ref))
+    if tau < 1e-6:
+        bound = 1e-15 * tau
+        key = "tiny (tau < 1e-6), relative error"
+        rel = err / tau if tau > 0 else err
+        worst[key] = max(worst.get(key, 0.0), rel)
+    else:
+        bound = 2e-15 * max(1.0, tau)
+        key = "exactly pi (sign free)" if at_pi else _regime(tau)
+        worst[key] = max(worst.get(key, 0.0), err)
+    assert err <= bound, f"log error {err:.3g} > {bound:.3g} for {label} (tau = {tau!r})"
+    back = np.linalg.norm(exp_so3(w) - R)
+    worst["|exp(log R) - R|"] = max(worst.get("|exp(log R) - R|", 0.0), back)
+    assert back <= 4e-15, f"|exp(log R) - R| = {back:.3g} for {label}"
+
+
+def test_log_matches_mpmath_on_edge_cases(record_property) -> None:
+    Rs = np.array([R for _, _, R in LOG_MATRICES])
+    ws = log_so3(Rs)
+    worst: dict[str, float] = {}
+    for i, (name, tau, R) in enumerate(LOG_MATRICES):
+        _check_log(ws[i], R, f"axis {name}, angle {tau!r}", worst)
+        assert np.linalg.norm(ws[i]) <= math.pi * (1 + 4e-16)  # angle in [0, pi], to rounding
+    record_property("log_max_error_by_regime", worst)
+    print("log max error by regime:", {k: f"{v:.2e}" for k, v in worst.items()})
+
+
+def test_log_agrees_with_scipy_away_from_pi() -> None:
+    Rs = np.array([R for name, tau, R in LOG_MATRICES if tau < math.pi - 1e-3])
+    ws = log_so3(Rs)
+    ws_scipy = Rotation.from_matrix(Rs).as_rotvec()
+    diff = np.linalg.norm(ws - ws_scipy, axis=-1)
+    scale = np.maximum(1.0, np.linalg.norm(ws_scipy, axis=-1))
+    assert (diff <= 4e-15 * scale).all(), diff.max()
+
+
+def test_log_exactly_pi_sign_convention() -> None:
+    """At tau = pi both +-pi omega are logarithms; the first nonzero component is positive."""
+    cases = {
+        (1.0, -1.0, -1.0): (math.pi, 0.0, 0.0),
+        (-1.0, 1.0, -1.0): (0.0, math.pi, 0.0),
+        (-1.0, -1.0, 1.0): (0.0, 0.0, math.pi),
+    }
+    for diag, expected in cases.items():
+        assert np.array_equal(log_so3(np.diag(diag)), np.array(expected))
+    e = np.array([-0.6, 0.8, 0.0])
+    w = log_so3(2.0 * np.outer(e, e) - np.eye(3))
+    assert np.allclose(w, math.pi * np.array([0.6, -0.8, 0.0]), rtol=0, atol=4e-15)
+    e = _unit([0.0, -1.0, 2.0])
+    w = log_so3(2.0 * np.outer(e, e) - np.eye(3))
+    assert w[0] == 0.0 and w[1] > 0.0 and w[2] < 0.0
+    omega, tau = log_so3_axis_angle(np.diag((-1.0, -1.0, 1.0)))
+    assert np.array_equal(omega, [0.0, 0.0, 1.0]) and tau == math.pi
+
+
+def test_log_axis_angle_matches_reference() -> None:
+    for name, _tau, R in LOG_MATRICES[::7]:
+        omega, t = log_so3_axis_angle(R)
+        assert 0.0 <= t <= math.pi
+        w = log_so3(R)
+        assert abs(np.linalg.norm(omega) - 1.0) <= 4e-16
+        if t > 0:
+            assert np.linalg.norm(omega * t - w) <= 4e-15 * max(t, 1e-300 / 4e-15), name
+    omega, t = log_so3_axis_angle(np.eye(3))
+    assert np.array_equal(omega, [0.0, 0.0, 1.0]) and t == 0.0
+    # tiny angles keep full relative precision in both omega and tau (no underflow in the norm)
+    omega, t = log_so3_axis_angle(mp_round(mp_exp(AXES["generic 0"] * 1e-300)))
+    assert abs(t - 1e-300) <= 2e-16 * 1e-300
+    assert np.linalg.norm(omega - AXES["generic 0"]) <= 4e-16
+
+
+# ----------------------------------------------------------------------------------------------
+# noisy rotations
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("noise", [1e-12, 1e-10, 1e-8])
+def test_log_of_noisy_rotation_is_log_of_nearest_rotation(noise: float) -> None:
+    rng = np.random.default_rng(7)
+    picks = [(n, t) for n, t in LOG_CASES if t in (0.0, 1e-8, 1e-4, 1.0, 3.0, math.pi - 1e-8)]
+    picks += [(n, math.pi) for n in ("x", "generic 1")]
+    worst = 0.0
+    for name, tau in picks:
+        R = mp_round(mp_exp(AXES[name] * tau))
+        E = rng.uniform(-noise, noise, size=(3, 3))
+        Rn = R + E
+        w = log_so3(Rn)
+        assert np.isfinite(w).all()
+        ref, at_pi = mp_log_reference(Rn)
+        err = mp_dist(w, ref)
+        if at_pi or tau > 3.1:
+            err = min(err, mp_dist(-w, ref))
+        worst = max(worst, err / np.abs(E).max())
+        assert err <= 10 * np.abs(E).max(), f"noisy log error {err:.3g}, {name}, {tau!r}"
+    print(f"noise {noise:g}: worst error / noise = {worst:.2f}")
+
+
+def test_log_trace_outside_range_is_finite() -> None:
+    above = np.eye(3) + np.diag([1e-9, 2e-9, 1e-9])  # trace > 3
+    w = log_so3(above)
+    assert np.isfinite(w).all() and np.linalg.norm(w) <= 1e-8
+    below = np.diag([1.0 + 1e-9, -1.0 - 1e-9, -1.0 - 1e-9])  # trace < -1
+    w = log_so3(below)
+    assert np.isfinite(w).all()
+    assert np.allclose(np.abs(w), [math.pi, 0.0, 0.0], rtol=0, atol=1e-8)
+    mixed = mp_round(mp_exp(AXES["generic 2"] * (math.pi - 1e-12))) - 1e-9 * np.eye(3)
+    w = log_so3(mixed)  # trace below -1 near pi with a skew part
+    assert np.isfinite(w).all()
+    assert abs(np.linalg.norm(w) - math.pi) <= 1e-8
