@@ -28,6 +28,7 @@ exclude_patterns:
   - .hypothesis
   - README.md
   - book/README.md
+  - book/_ext
 
 execute:
   execute_notebooks: cache
@@ -73,10 +74,15 @@ html:
     utterances: false
 
 sphinx:
+  local_extensions:
+    book_assets: book/_ext
   extra_extensions:
     - sphinx_proof
     - sphinx-mathjax-offline
   config:
     bibtex_reference_style: author_year
     nb_merge_streams: true
+    html_context:
+      default_mode: light
+    html_favicon: book/_static/favicon.png
     html_show_copyright: true

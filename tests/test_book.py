@@ -1,0 +1,370 @@
+"""Checks of the HTML book.
+
+Static checks read the sources (`_config.yml`, `_toc.yml`, `book/*.md`). The browser test
+serves the built book (`_build/html`, made by `make book`) on 127.0.0.1, opens every page in
+headless Chromium and checks what a reader would see: typeset math, loaded images, working
+internal links, no console error, nothing fetched from outside the local server, and no
+solution code anywhere.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import re
+import shutil
+import tempfile
+import threading
+from html.parser import HTMLParser
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+import pytest
+import yaml
+from playwright.sync_api import sync_playwright
+
+ROOT = Path(__file__).resolve().parents[1]
+HTML = ROOT / "_build" / "html"
+BOOK = ROOT / "book"
+ARTIFACTS = ROOT / "tests" / "artifacts"
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+PAGES = [
+    "intro",
+    "matrix-exponential",
+    "lie-groups",
+    "imu-example",
+    "representations",
+    "so3",
+    "rodrigues",
+    "logarithm",
+    "summary",
+    "exercises",
+    "lecture-notes",
+    "references",
+    "instructor-guide",
+]
+DERIVATIONS = [
+    "01-hat-map-and-lemma",
+    "02-w-power-pattern",
+    "03-rodrigues-from-series",
+    "04-exp-is-a-rotation",
+    "05-logarithm",
+    "06-small-angle-series",
+]
+FORBIDDEN_MARKERS = ["BEGIN SOLUTION", "BEGIN HIDDEN TESTS"]
+MIN_SOLUTION_LINE = 25  # non-space characters for a solution line to count as nontrivial
+
+
+# --------------------------------------------------------------------------- static checks
+
+
+def toc_files() -> list[str]:
+    toc = yaml.safe_load((ROOT / "_toc.yml").read_text())
+    files = [toc["root"]]
+
+    def walk(entries: list[dict]) -> None:
+        for entry in entries:
+            if "file" in entry:
+                files.append(entry["file"])
+            walk(entry.get("sections", []))
+            walk(entry.get("chapters", []))
+
+    for part in toc.get("parts", []):
+        walk(part["chapters"])
+    return files
+
+
+def test_toc_lists_every_page_and_derivation_notebook() -> None:
+    toc = yaml.safe_load((ROOT / "_toc.yml").read_text())
+    assert toc["format"] == "jb-book" and toc["root"] == "book/intro"
+    files = toc_files()
+    for page in PAGES:
+        assert f"book/{page}" in files, f"book/{page} is missing from _toc.yml"
+    for name in DERIVATIONS:
+        assert f"notebooks/derivations/{name}" in files, f"{name} is missing from _toc.yml"
+    assert not [f for f in files if "so3-exp-log" in f], "the exercise source is in the toc"
+
+
+def test_config_is_strict_cached_and_offline() -> None:
+    config = yaml.safe_load((ROOT / "_config.yml").read_text())
+    assert config["only_build_toc_files"] is True
+    assert config["execute"]["execute_notebooks"] == "cache"
+    assert config["execute"]["allow_errors"] is False
+    assert config["execute"]["timeout"] > 0
+    excluded = config["exclude_patterns"]
+    for folder in ["grader", "solutions", "notebooks/so3-exp-log", ".venv", "tests", "bench"]:
+        assert folder in excluded, f"{folder} is not excluded from the book"
+    assert "sphinx-mathjax-offline" in config["sphinx"]["extra_extensions"]
+    assert "sphinx_proof" in config["sphinx"]["extra_extensions"]
+    assert config["repository"]["url"].startswith("https://")
+    buttons = config["launch_buttons"]
+    assert buttons["binderhub_url"] and buttons["jupyterhub_url"] and buttons["colab_url"]
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_page_source_is_a_mystnb_notebook_without_graded_code(page: str) -> None:
+    text = (BOOK / f"{page}.md").read_text()
+    front = yaml.safe_load(text.split("---\n")[1])
+    assert front["file_format"] == "mystnb", f"{page}.md is not a MyST-NB notebook"
+    assert front["kernelspec"]["name"] == "python3"
+    lines = text.splitlines()
+    in_math = False
+    for i, line in enumerate(lines):
+        if not line.strip().startswith("$$"):
+            continue
+        if not in_math:
+            assert i > 0 and lines[i - 1].strip() == "", (
+                f"{page}.md:{i + 1}: no blank line before $$"
+            )
+        one_line = line.strip() != "$$" and line.strip().endswith("$$") and not in_math
+        if not one_line:
+            in_math = not in_math
+    assert not in_math, f"{page}.md: unclosed $$ block"
+    for name in ["hat", "vee", "exp_so3", "log_so3", "exp_so3_axis_angle", "log_so3_axis_angle"]:
+        assert not re.search(rf"def\s+{name}\s*\(", text), f"{page}.md defines {name}"
+    assert "import solutions" not in text and "from solutions" not in text
+
+
+def test_structured_results_use_sphinx_proof() -> None:
+    so3 = (BOOK / "so3.md").read_text()
+    rodrigues = (BOOK / "rodrigues.md").read_text()
+    logarithm = (BOOK / "logarithm.md").read_text()
+    assert "```{prf:lemma}" in so3 and "```{prf:proof}" in so3
+    assert "```{prf:theorem}" in rodrigues and "```{prf:proof}" in rodrigues
+    assert "```{prf:proposition}" in logarithm and "```{prf:proof}" in logarithm
+
+
+# --------------------------------------------------------------------------- browser test
+
+
+def solution_lines() -> list[str]:
+    """Nontrivial code lines of solutions/*.py (docstrings and comments left out)."""
+    found: list[str] = []
+    for path in sorted((ROOT / "solutions").glob("*.py")):
+        source = path.read_text()
+        skip: set[int] = set()
+        for node in ast.walk(ast.parse(source)):
+            body = getattr(node, "body", None)
+            if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
+                value = body[0].value
+                if isinstance(value, ast.Constant) and isinstance(value.value, str):
+                    skip.update(range(body[0].lineno, body[0].end_lineno + 1))
+        for number, line in enumerate(source.splitlines(), start=1):
+            code = line.split("#")[0].strip() if "#" in line else line.strip()
+            if number in skip or code.startswith(("import ", "from ")):
+                continue
+            if len(re.sub(r"\s", "", code)) >= MIN_SOLUTION_LINE:
+                found.append(code)
+    return found
+
+
+def squash(text: str) -> str:
+    return re.sub(r"\s+", "", text)
+
+
+class IdCollector(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.ids: set[str] = set()
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        for key, value in attrs:
+            if key in ("id", "name") and value:
+                self.ids.add(value)
+
+
+@functools.cache
+def ids_of(path: Path) -> frozenset[str]:
+    collector = IdCollector()
+    collector.feed(path.read_text(errors="replace"))
+    return frozenset(collector.ids)
+
+
+class QuietHandler(SimpleHTTPRequestHandler):
+    def log_message(self, format: str, *args: object) -> None:  # noqa: A002
+        pass
+
+
+@pytest.fixture(scope="module")
+def server() -> str:
+    if not (HTML / "index.html").is_file():
+        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
+    handler = functools.partial(QuietHandler, directory=str(HTML))
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}/"
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def built_pages() -> list[Path]:
+    skip = {"_static", "_sources", "_images", "reports", "_downloads"}
+    return sorted(
+        p for p in HTML.rglob("*.html") if not skip.intersection(p.relative_to(HTML).parts)
+    )
+
+
+def test_build_contains_every_page_and_no_exercise() -> None:
+    if not (HTML / "index.html").is_file():
+        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
+    for page in PAGES:
+        assert (HTML / "book" / f"{page}.html").is_file(), f"{page}.html was not built"
+    for name in DERIVATIONS:
+        if (ROOT / "notebooks" / "derivations" / f"{name}.ipynb").is_file():
+            built = HTML / "notebooks" / "derivations" / f"{name}.html"
+            assert built.is_file(), f"derivation notebook {name} is not in the book"
+    leaked = [p for p in HTML.rglob("*") if "so3_exp_log" in p.name or "so3-exp-log" in p.name]
+    assert not leaked, f"the exercise is in the built book: {leaked}"
+    assert (HTML / "_static" / "mathjax" / "tex-chtml.js").is_file()
+    fonts = list((HTML / "_static" / "mathjax" / "output" / "chtml" / "fonts").rglob("*.woff"))
+    assert fonts, "MathJax fonts are not served locally"
+
+
+def test_every_built_file_is_free_of_solutions() -> None:
+    if not (HTML / "index.html").is_file():
+        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
+    lines = [squash(line) for line in solution_lines()]
+    for path in HTML.rglob("*"):
+        if path.suffix not in {".html", ".md", ".ipynb", ".txt", ".js", ".py"}:
+            continue
+        if "_static" in path.relative_to(HTML).parts:
+            continue
+        text = path.read_text(errors="replace")
+        for marker in FORBIDDEN_MARKERS:
+            assert marker not in text, f"{path.relative_to(HTML)} contains {marker!r}"
+        flat = squash(text)
+        for line in lines:
+            assert line not in flat, f"{path.relative_to(HTML)} contains solution code {line!r}"
+
+
+MATH_CHECK_JS = """
+async () => {
+  if (window.MathJax && MathJax.startup && MathJax.startup.promise) {
+    await MathJax.startup.promise;
+  }
+  const math = Array.from(document.querySelectorAll('.math'));
+  const untypeset = math.filter(el => !el.querySelector('mjx-container')).length;
+  return {
+    version: window.MathJax ? MathJax.version : null,
+    math: math.length,
+    containers: document.querySelectorAll('mjx-container').length,
+    untypeset: untypeset,
+    merrors: document.querySelectorAll('mjx-merror').length,
+  };
+}
+"""
+
+IMAGES_JS = """
+async () => {
+  const imgs = Array.from(document.images);
+  imgs.forEach(img => { img.loading = 'eager'; });
+  await Promise.all(imgs.map(img => img.decode().catch(() => null)));
+  return imgs.map(img => ({src: img.src, ok: img.complete && img.naturalWidth > 0}));
+}
+"""
+
+
+def test_book_in_headless_chromium(server: str) -> None:
+    assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
+    pages = built_pages()
+    assert len(pages) >= len(PAGES)
+    solution = [squash(line) for line in solution_lines()]
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    requests: list[str] = []
+    failures: list[str] = []
+    problems: list[str] = []
+    profile = tempfile.mkdtemp(prefix="book-chromium-")
+    try:
+        with sync_playwright() as p:
+            context = p.chromium.launch_persistent_context(
+                profile,
+                executable_path=str(CHROMIUM),
+                headless=True,
+                args=CHROMIUM_ARGS,
+                viewport={"width": 1280, "height": 900},
+            )
+            context.on("request", lambda r: requests.append(r.url))
+            context.on(
+                "response",
+                lambda r: failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
+            )
+            page = context.new_page()
+            console: list[str] = []
+            page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
+            for path in pages:
+                rel = path.relative_to(HTML).as_posix()
+                console.clear()
+                page.goto(server + rel, wait_until="load")
+                page.wait_for_load_state("networkidle")
+                if rel == "index.html":  # a redirect to the root page
+                    page.wait_for_url(re.compile(r".*/book/intro\.html$"))
+                    continue
+                math = page.evaluate(MATH_CHECK_JS)
+                has_math = math["math"] > 0
+                if has_math and not str(math["version"]).startswith("3."):
+                    problems.append(f"{rel}: MathJax version {math['version']}")
+                if has_math and (math["containers"] == 0 or math["untypeset"]):
+                    problems.append(f"{rel}: {math['untypeset']} of {math['math']} not typeset")
+                if math["merrors"]:
+                    problems.append(f"{rel}: {math['merrors']} MathJax errors")
+                text = page.inner_text("body")
+                if "Math input error" in text:
+                    problems.append(f"{rel}: 'Math input error'")
+                for image in page.evaluate(IMAGES_JS):
+                    if not image["ok"]:
+                        problems.append(f"{rel}: image not loaded {image['src']}")
+                problems.extend(f"{rel}: console error {c}" for c in console)
+                html_now = page.content()
+                for marker in FORBIDDEN_MARKERS:
+                    if marker in html_now:
+                        problems.append(f"{rel}: contains {marker!r}")
+                flat = squash(text)
+                problems.extend(f"{rel}: solution line {s!r}" for s in solution if s in flat)
+                hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
+                problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, server))
+                page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + ".png")))
+            context.close()
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+    outside = [
+        url
+        for url in requests
+        if urlsplit(url).scheme not in ("data", "blob", "about")
+        and urlsplit(url).hostname != "127.0.0.1"
+    ]
+    assert not outside, f"requests left 127.0.0.1: {sorted(set(outside))[:10]}"
+    assert not failures, f"failed requests: {failures[:10]}"
+    assert not problems, "\n".join(problems[:40])
+
+
+def broken_links(hrefs: list[str], server: str) -> list[str]:
+    """Internal links whose file or #anchor does not exist in _build/html."""
+    broken = []
+    for href in hrefs:
+        if not href.startswith(server):
+            continue  # external: launch buttons, repository, DOIs (not requested)
+        parts = urlsplit(href)
+        rel = unquote(parts.path).lstrip("/")
+        target = HTML / rel
+        if rel == "" or target.is_dir():
+            target = target / "index.html"
+        if not target.is_file():
+            broken.append(f"broken link {href}")
+            continue
+        anchor = unquote(parts.fragment)
+        if anchor and target.suffix == ".html" and anchor not in ids_of(target):
+            broken.append(f"missing anchor {href}")
+    return broken
