@@ -155,14 +155,12 @@ def solution_lines() -> list[str]:
         source = path.read_text()
         skip: set[int] = set()
         for node in ast.walk(ast.parse(source)):
-            body = getattr(node, "body", None)
-            if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
-                value = body[0].value
-                if isinstance(value, ast.Constant) and isinstance(value.value, str):
-                    skip.update(range(body[0].lineno, body[0].end_lineno + 1))
+            # docstrings and other bare string statements are prose, not code
+            if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
+                skip.update(range(node.lineno, node.end_lineno + 1))
         for number, line in enumerate(source.splitlines(), start=1):
             code = line.split("#")[0].strip() if "#" in line else line.strip()
-            if number in skip or code.startswith(("import ", "from ")):
+            if number in skip or code.startswith(("import ", "from ", '"', "'")):
                 continue
             if len(re.sub(r"\s", "", code)) >= MIN_SOLUTION_LINE:
                 found.append(code)
