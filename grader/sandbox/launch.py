@@ -1,0 +1,364 @@
+"""Start an IPython kernel for a student submission inside a bubblewrap sandbox.
+
+Called by jupyter_client through the kernel spec ``kernels/grader-sandbox/kernel.json`` as
+``python launch.py -f {connection_file} [extra kernel arguments]``, with the kernel's working
+directory (the student's submission folder) as the current directory. The kernel then runs as
+
+    bwrap <namespaces, read-only /usr + Python, private /tmp, scratch copy, ipc dir>
+      [setpriv <unprivileged uid>] prlimit <limits> python -m ipykernel_launcher -f <conn>
+
+What the kernel gets (see README.md for what this does and does not guarantee):
+
+- its own network, pid, ipc and uts namespaces (no network at all, only its own processes);
+- read-only ``/usr``, the virtual environment (``sys.prefix``) and the base interpreter
+  (``sys.base_prefix``); a private, size-limited ``/tmp``; nothing else of the host's files;
+- a *scratch copy* of its working directory, bound read-write at the original path; the original
+  folder is never written;
+- the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
+- rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core.
+
+Tunable through the environment of the grading process (defaults in brackets):
+``GRADER_SANDBOX_CPU_SECONDS`` [120], ``GRADER_SANDBOX_MEMORY_BYTES`` [2 GiB],
+``GRADER_SANDBOX_NPROC`` [64], ``GRADER_SANDBOX_FSIZE_BYTES`` [128 MiB],
+``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
+``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher).
+
+Only the standard library is used: this runs in the grading process's interpreter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+PORT_NAMES = ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")
+TMP_PREFIX = "grader-sandbox-"
+GIB = 1024**3
+MIB = 1024**2
+
+
+class SandboxError(RuntimeError):
+    """The sandbox cannot be set up as asked; the message says what was expected."""
+
+
+def _int_env(name: str, default: int) -> int:
+    """Read a positive integer setting from the environment."""
+    raw = os.environ.get(name)
+    if raw is None or raw == "":
+        return default
+    try:
+        value = int(raw)
+    except ValueError as err:
+        raise SandboxError(f"{name} must be a positive integer, got {raw!r}") from err
+    if value <= 0:
+        raise SandboxError(f"{name} must be a positive integer, got {raw!r}")
+    return value
+
+
+def limits_from_env() -> dict[str, int]:
+    """The rlimits and sizes of one sandbox, from the ``GRADER_SANDBOX_*`` variables."""
+    return {
+        "cpu": _int_env("GRADER_SANDBOX_CPU_SECONDS", 120),
+        "as": _int_env("GRADER_SANDBOX_MEMORY_BYTES", 2 * GIB),
+        "nproc": _int_env("GRADER_SANDBOX_NPROC", 64),
+        "fsize": _int_env("GRADER_SANDBOX_FSIZE_BYTES", 128 * MIB),
+        "tmp": _int_env("GRADER_SANDBOX_TMP_BYTES", 256 * MIB),
+        "copy_max": _int_env("GRADER_SANDBOX_COPY_MAX_BYTES", 256 * MIB),
+    }
+
+
+def _tool(name: str) -> str:
+    """Absolute path of a host tool that must also be visible inside the sandbox (under /usr)."""
+    path = shutil.which(name, path="/usr/bin:/usr/sbin:/bin:/sbin")
+    if path is None:
+        hint = "run `make debs` (Debian package bubblewrap)" if name == "bwrap" else "util-linux"
+        raise SandboxError(f"`{name}` not found: {hint}")
+    return path
+
+
+def _is_within(path: Path, parent: Path) -> bool:
+    """True when ``path`` equals ``parent`` or lies below it."""
+    return path == parent or parent in path.parents
+
+
+def check_workdir(workdir: Path) -> None:
+    """Refuse working directories whose copy would hand the kernel more than one submission."""
+    protected = [REPO_ROOT, REPO_ROOT / "grader", Path(sys.prefix), Path(sys.base_prefix)]
+    home = os.environ.get("HOME")
+    if home:
+        protected.append(Path(home))
+    for path in protected:
+        if _is_within(path.resolve(), workdir):
+            raise SandboxError(
+                f"refusing to sandbox working directory {workdir}: it contains {path}; run the "
+                "kernel in the folder of one submission (nbgrader does: submitted/<student>/<id>)"
+            )
+    if _is_within(workdir, REPO_ROOT / "solutions"):
+        raise SandboxError(f"refusing to sandbox working directory {workdir} inside solutions/")
+
+
+def _tree_size(root: Path, limit: int) -> int:
+    """Total size of the regular files below ``root``, failing once it exceeds ``limit``."""
+    total = 0
+    for dirpath, _dirnames, filenames in os.walk(root):
+        for name in filenames:
+            st = os.lstat(os.path.join(dirpath, name))
+            if stat.S_ISREG(st.st_mode):
+                total += st.st_size
+                if total > limit:
+                    raise SandboxError(
+                        f"working directory {root} holds more than {limit} bytes; expected one "
+                        "submission (raise GRADER_SANDBOX_COPY_MAX_BYTES if that is right)"
+                    )
+    return total
+
+
+def _only_plain_files(directory: str, names: list[str]) -> list[str]:
+    """copytree filter: skip fifos, sockets and devices (copying a fifo would block)."""
+    skipped = []
+    for name in names:
+        mode = os.lstat(os.path.join(directory, name)).st_mode
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode) or stat.S_ISLNK(mode)):
+            skipped.append(name)
+    return skipped
+
+
+def _chown_tree(root: Path, uid: int, gid: int) -> None:
+    """``chown -R`` without following symbolic links."""
+    os.lchown(root, uid, gid)
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in dirnames + filenames:
+            os.lchown(os.path.join(dirpath, name), uid, gid)
+
+
+def _sweep_stale(tmp_root: Path) -> None:
+    """Remove scratch trees left by launchers that were killed before they could clean up."""
+    for entry in tmp_root.glob(TMP_PREFIX + "*"):
+        try:
+            pid = int(entry.name[len(TMP_PREFIX) :].split("-", 1)[0])
+        except ValueError:
+            continue
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(entry, ignore_errors=True)
+        except PermissionError:
+            pass
+
+
+def read_connection(connection_file: Path) -> dict:
+    """The connection info; it must use the ipc transport with an absolute socket prefix."""
+    info = json.loads(connection_file.read_text())
+    if info.get("transport") != "ipc":
+        raise SandboxError(
+            f"connection file {connection_file} uses transport {info.get('transport')!r}; the "
+            "sandboxed kernel has no network, so expected 'ipc' (c.KernelManager.transport = "
+            "'ipc')"
+        )
+    if not os.path.isabs(info.get("ip", "")):
+        raise SandboxError(
+            f"ipc socket prefix {info.get('ip')!r} is not an absolute path; expected "
+            "c.KernelManager.ip = '/absolute/dir/prefix' (see grader/sandbox/nbgrader_config.py)"
+        )
+    return info
+
+
+def _system_binds() -> list[str]:
+    """Read-only system directories: /usr, the merged-/usr links, the loader cache."""
+    args = ["--ro-bind", "/usr", "/usr"]
+    for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32"):
+        host = Path("/") / top
+        if host.is_symlink():
+            args += ["--symlink", os.readlink(host), str(host)]
+        elif host.is_dir():
+            args += ["--ro-bind", str(host), str(host)]
+    for etc in ("/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/localtime"):
+        args += ["--ro-bind-try", etc, etc]
+    return args
+
+
+def _parent_dirs(dest: str, made: set[str]) -> list[str]:
+    """Create the missing parents of a mount point with mode 0755 (bwrap's default is 0700)."""
+    args: list[str] = []
+    for parent in reversed(Path(dest).parents):
+        if str(parent) not in made:
+            made.add(str(parent))
+            args += ["--perms", "0755", "--dir", str(parent)]
+    return args
+
+
+def _bind(kind: str, source: str, dest: str, made: set[str]) -> list[str]:
+    """A bind mount (``--bind`` or ``--ro-bind``) whose parents are traversable."""
+    return [*_parent_dirs(dest, made), kind, source, dest]
+
+
+def _python_binds(made: set[str]) -> list[str]:
+    """The virtual environment and its base interpreter, read-only, at their own paths."""
+    args: list[str] = []
+    seen: list[Path] = []
+    for prefix in (Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve()):
+        if _is_within(prefix, Path("/usr")) or any(_is_within(prefix, s) for s in seen):
+            continue
+        seen.append(prefix)
+        args += _bind("--ro-bind", str(prefix), str(prefix), made)
+    if Path(sys.prefix) != Path(sys.prefix).resolve():
+        args += _bind("--ro-bind", sys.prefix, sys.prefix, made)
+    return args
+
+
+def build_command(
+    *,
+    bwrap: str,
+    info: dict,
+    connection_name: str,
+    ipc_host_dir: Path,
+    workdir: Path,
+    work_copy: Path,
+    limits: dict[str, int],
+    uid: int | None,
+    extra: list[str],
+) -> list[str]:
+    """The full bwrap command line; ``uid`` is set when the launcher runs as root."""
+    ipc_dir = os.path.dirname(info["ip"])
+    cmd = [bwrap, "--unshare-net", "--unshare-pid", "--unshare-ipc", "--unshare-uts"]
+    cmd += ["--unshare-cgroup-try", "--hostname", "grader-sandbox"]
+    if uid is None:
+        # Unprivileged: bwrap makes a user namespace; forbid the kernel nesting further ones.
+        cmd += ["--unshare-user", "--disable-userns"]
+    cmd += ["--die-with-parent", "--new-session"]
+    cmd += _system_binds()
+    cmd += ["--proc", "/proc", "--dev", "/dev"]
+    cmd += ["--perms", "1777", "--size", str(limits["tmp"]), "--tmpfs", "/tmp"]
+    cmd += ["--perms", "1777", "--size", str(64 * MIB), "--tmpfs", "/dev/shm"]
+    # After /tmp, so that a virtual environment under /tmp stays visible.
+    made = {"/", "/usr", "/proc", "/dev", "/tmp"}
+    cmd += _python_binds(made)
+    cmd += _bind("--bind", str(ipc_host_dir), ipc_dir, made)
+    cmd += _bind("--bind", str(work_copy), str(workdir), made)
+    cmd += ["--chdir", str(workdir)]
+    env = {
+        "PATH": f"{sys.prefix}/bin:/usr/local/bin:/usr/bin:/bin",
+        "HOME": "/tmp",
+        "USER": "student",
+        "LOGNAME": "student",
+        "LANG": "C.UTF-8",
+        "MPLBACKEND": "Agg",
+        "MPLCONFIGDIR": "/tmp/matplotlib",
+        "PYTHONNOUSERSITE": "1",
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "MALLOC_ARENA_MAX": "2",
+    }
+    cmd.append("--clearenv")
+    for key, value in env.items():
+        cmd += ["--setenv", key, value]
+    cmd.append("--")
+    if uid is not None:
+        cmd += [_tool("setpriv"), f"--reuid={uid}", f"--regid={uid}", "--clear-groups"]
+        cmd += ["--inh-caps=-all", "--bounding-set=-all", "--no-new-privs", "--"]
+    cmd += [
+        _tool("prlimit"),
+        f"--cpu={limits['cpu']}",
+        f"--as={limits['as']}",
+        f"--nproc={limits['nproc']}",
+        f"--fsize={limits['fsize']}",
+        "--nofile=1024",
+        "--core=0",
+        "--",
+    ]
+    inner_connection = os.path.join(ipc_dir, connection_name)
+    cmd += [sys.executable, "-m", "ipykernel_launcher", "-f", inner_connection, *extra]
+    return cmd
+
+
+def run(connection_file: Path, extra: list[str]) -> int:
+    """Set up the scratch tree, run the sandboxed kernel, clean up; return its exit status."""
+    bwrap = _tool("bwrap")
+    limits = limits_from_env()
+    info = read_connection(connection_file)
+    workdir = Path.cwd().resolve()
+    check_workdir(workdir)
+    ipc_dir = Path(os.path.dirname(info["ip"]))
+    if _is_within(ipc_dir, workdir) or _is_within(workdir, ipc_dir):
+        raise SandboxError(f"ipc socket directory {ipc_dir} overlaps working directory {workdir}")
+    _tree_size(workdir, limits["copy_max"])
+
+    uid = None
+    if os.geteuid() == 0:
+        uid = _int_env("GRADER_SANDBOX_UID", 2_000_000_000 + os.getpid())
+
+    tmp_root = Path(tempfile.gettempdir())
+    _sweep_stale(tmp_root)
+    top = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=tmp_root))
+    links: list[Path] = []
+    try:
+        ipc_host = top / "ipc"
+        ipc_host.mkdir(mode=0o700)
+        connection_copy = ipc_host / connection_file.name
+        shutil.copyfile(connection_file, connection_copy)
+        connection_copy.chmod(0o600)
+        work_copy = top / "work"
+        shutil.copytree(workdir, work_copy, symlinks=True, ignore=_only_plain_files)
+        if uid is not None:
+            _chown_tree(ipc_host, uid, uid)
+            _chown_tree(work_copy, uid, uid)
+        # The client connects to <ip>-<port> on the host; the kernel binds the same path inside
+        # the sandbox, where the directory of <ip> is ipc_host. A symlink joins the two.
+        for name in PORT_NAMES:
+            host_path = Path(f"{info['ip']}-{info[name]}")
+            host_path.symlink_to(ipc_host / host_path.name)
+            links.append(host_path)
+        cmd = build_command(
+            bwrap=bwrap,
+            info=info,
+            connection_name=connection_file.name,
+            ipc_host_dir=ipc_host,
+            workdir=workdir,
+            work_copy=work_copy,
+            limits=limits,
+            uid=uid,
+            extra=extra,
+        )
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+
+        def forward(signum: int, _frame: object) -> None:
+            proc.send_signal(signum)
+
+        for signum in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, forward)
+        # Interrupts reach the kernel as messages (kernel.json: interrupt_mode "message").
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        status = proc.wait()
+        return status if status >= 0 else 128 - status
+    finally:
+        for link in links:
+            if link.is_symlink():
+                link.unlink()
+        shutil.rmtree(top, ignore_errors=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``launch.py -f CONNECTION_FILE [extra ipykernel arguments]``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-f", dest="connection_file", required=True, type=Path)
+    args, extra = parser.parse_known_args(argv)
+    try:
+        return run(args.connection_file.resolve(), extra)
+    except SandboxError as err:
+        print(f"grader sandbox: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

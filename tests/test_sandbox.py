@@ -1,0 +1,361 @@
+"""The grading sandbox (grader/sandbox/): real kernels started through nbclient with the kernel
+spec ``grader-sandbox`` and the ipc transport, configured exactly as nbgrader is configured by
+grader/sandbox/nbgrader_config.py. Requires bubblewrap (`make debs`)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+from nbclient.exceptions import DeadKernelError
+from traitlets.config import Config
+from traitlets.config.loader import PyFileConfigLoader
+
+REPO = Path(__file__).resolve().parents[1]
+SANDBOX = REPO / "grader" / "sandbox"
+CONFIG_FILE = SANDBOX / "nbgrader_config.py"
+LAUNCHER = SANDBOX / "launch.py"
+KERNEL_NAME = "grader-sandbox"
+
+
+@pytest.fixture(scope="module")
+def sandbox_config() -> Iterator[Config]:
+    """The traitlets config that nbgrader gets; fails (never skips) without bubblewrap."""
+    if shutil.which("bwrap") is None:
+        pytest.fail("bubblewrap (`bwrap`) is not installed: run `make debs`")
+    saved = os.environ.get("JUPYTER_PATH")
+    config = PyFileConfigLoader(str(CONFIG_FILE)).load_config()
+    yield config
+    if saved is None:
+        os.environ.pop("JUPYTER_PATH", None)
+    else:
+        os.environ["JUPYTER_PATH"] = saved
+
+
+class Kernel:
+    """One sandboxed kernel driven by nbclient; ``run`` executes one cell."""
+
+    def __init__(self, config: Config, workdir: Path, timeout: int = 60) -> None:
+        self.nb = nbformat.v4.new_notebook()
+        self.client = NotebookClient(
+            self.nb,
+            config=config,
+            timeout=timeout,
+            allow_errors=True,
+            resources={"metadata": {"path": str(workdir)}},
+        )
+
+    @property
+    def launcher(self) -> subprocess.Popen:
+        """The process jupyter_client started on the host (launch.py)."""
+        return self.client.km.provisioner.process
+
+    def run(self, code: str) -> tuple[str, str | None]:
+        """Execute ``code``; return (stdout text, name of the exception raised or None)."""
+        cell = nbformat.v4.new_code_cell(code)
+        self.nb.cells.append(cell)
+        self.client.execute_cell(cell, len(self.nb.cells) - 1)
+        stdout = "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
+        errors = [o.ename for o in cell.outputs if o.output_type == "error"]
+        return stdout, errors[0] if errors else None
+
+
+def host_pids(marker: str) -> list[int]:
+    """Host pids of the processes whose command line contains ``marker``."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if marker.encode() in cmdline:
+                pids.append(int(entry.name))
+    return pids
+
+
+def wait_until(predicate, seconds: float = 30.0) -> bool:
+    """Poll ``predicate`` until it is true or ``seconds`` have passed; return its last value."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return bool(predicate())
+
+
+def kernel_host_pid(kernel: Kernel) -> int:
+    """Host pid of the ipykernel process of ``kernel`` (found by its connection file name)."""
+    name = Path(kernel.client.km.connection_file).name.encode()
+    pids = [
+        pid
+        for pid in host_pids("ipykernel_launcher")
+        if _cmdline(pid).split(b"\0")[1:3] == [b"-m", b"ipykernel_launcher"]
+        and name in _cmdline(pid)
+    ]
+    assert len(pids) == 1, pids
+    return pids[0]
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def pids_in_namespace_of(pid: int) -> list[int]:
+    """Host pids that share the pid namespace of ``pid``."""
+    target = os.readlink(f"/proc/{pid}/ns/pid")
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if os.readlink(entry / "ns" / "pid") == target:
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+def host_ip() -> str | None:
+    """A non-loopback address of this machine, if it has one."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("192.0.2.254", 9))
+        except OSError:
+            return None
+        address = probe.getsockname()[0]
+    return None if address.startswith("127.") else address
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A submission folder: the kernel gets a scratch copy of it."""
+    folder = tmp_path_factory.mktemp("submission") / "alice" / "so3-exp-log"
+    folder.mkdir(parents=True)
+    (folder / "data.txt").write_text("submitted\n")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def kernel(sandbox_config: Config, workdir: Path) -> Iterator[Kernel]:
+    """One sandboxed kernel shared by the tests that do not kill it."""
+    session = Kernel(sandbox_config, workdir)
+    with session.client.setup_kernel():
+        yield session
+
+
+def test_kernel_spec_is_the_sandbox(sandbox_config: Config, kernel: Kernel) -> None:
+    assert sandbox_config.KernelManager.transport == "ipc"
+    assert kernel.client.km.kernel_name == KERNEL_NAME
+    assert Path(kernel.client.km.kernel_spec.resource_dir) == SANDBOX / "kernels" / KERNEL_NAME
+    launcher_cmd = _cmdline(kernel.launcher.pid)
+    assert str(LAUNCHER).encode() in launcher_cmd.replace(b"kernels/grader-sandbox/../../", b"")
+    assert b"bwrap" in b"".join(_cmdline(p) for p in host_pids("--unshare-net"))
+
+
+def test_code_runs_numpy_and_sympy_import(kernel: Kernel) -> None:
+    out, error = kernel.run(
+        "import numpy as np, sympy as sp\n"
+        "x = sp.symbols('x')\n"
+        "print(int(np.arange(5).sum()), sp.simplify(sp.sin(x)**2 + sp.cos(x)**2))"
+    )
+    assert error is None
+    assert out.split() == ["10", "1"]
+
+
+def test_solutions_are_not_importable(kernel: Kernel) -> None:
+    on_host = subprocess.run([sys.executable, "-c", "import solutions"], cwd=REPO, timeout=60)
+    assert on_host.returncode == 0  # importable from the repository on the host ...
+    out, error = kernel.run(f"import sys\nsys.path.insert(0, {str(REPO)!r})\nimport solutions")
+    assert error == "ModuleNotFoundError"  # ... not inside, even with the repository on the path
+
+
+def test_no_network_loopback_or_external(kernel: Kernel) -> None:
+    address = host_ip()
+    with socket.create_server(("0.0.0.0", 0)) as server:
+        port = server.getsockname()[1]
+        server.settimeout(5)
+        # The listener is reachable from the host, on loopback and on the external address.
+        targets = ["127.0.0.1"] + ([address] if address else [])
+        for target in targets:
+            socket.create_connection((target, port), timeout=5).close()
+            server.accept()[0].close()
+        if address is None:
+            targets.append("192.0.2.1")  # no external address here: some non-loopback one
+        for target in targets:
+            out, error = kernel.run(
+                f"import socket\nsocket.create_connection(({target!r}, {port}), timeout=5)"
+            )
+            assert error in {"ConnectionRefusedError", "OSError", "TimeoutError"}, (target, error)
+        server.settimeout(0.5)
+        with pytest.raises(TimeoutError):
+            server.accept()  # nothing from the kernel arrived
+    out, error = kernel.run("import socket\nsocket.getaddrinfo('pypi.org', 443)")
+    assert error == "gaierror"
+
+
+def test_repository_is_not_readable(kernel: Kernel) -> None:
+    paths = {
+        "solutions": REPO / "solutions",
+        "grader": REPO / "grader",
+        "notebooks": REPO / "notebooks",
+    }
+    for path in paths.values():
+        assert path.is_dir()  # present on the host ...
+    for name, path in paths.items():
+        out, error = kernel.run(f"import os\nos.listdir({str(path)!r})")
+        assert error in {"FileNotFoundError", "PermissionError"}, name  # ... absent inside
+    for path in [REPO / "Makefile", REPO / "solutions" / "__init__.py"]:
+        assert path.is_file()
+        out, error = kernel.run(f"open({str(path)!r}).read()")
+        assert error in {"FileNotFoundError", "PermissionError"}, path
+
+
+def test_writes_only_in_scratch_copy(kernel: Kernel, workdir: Path) -> None:
+    token = uuid.uuid4().hex
+    out, error = kernel.run(
+        "import os\n"
+        "print(open('data.txt').read().strip(), os.getcwd())\n"
+        f"with open('result.txt', 'w') as f:\n    f.write({token!r})\n"
+        "print(open('result.txt').read())"
+    )
+    assert error is None
+    assert out.split() == ["submitted", str(workdir), token]
+    # The kernel wrote into its scratch copy; the submitted folder itself is untouched.
+    assert not (workdir / "result.txt").exists()
+    outside = [workdir.parent / "outside.txt", REPO / "outside.txt", REPO / "grader" / "x.txt"]
+    for target in outside:
+        out, error = kernel.run(f"open({str(target)!r}, 'w').write('x')")
+        assert error in {"FileNotFoundError", "PermissionError", "OSError"}, target
+        assert not target.exists()
+
+
+def test_memory_bomb_raises_memory_error(sandbox_config: Config, tmp_path: Path) -> None:
+    session = Kernel(sandbox_config, tmp_path)
+    with session.client.setup_kernel():
+        launcher = session.launcher
+        pid = kernel_host_pid(session)
+        out, error = session.run("import numpy as np\na = np.ones(2**29)  # 4 GiB")
+        assert error == "MemoryError"
+        out, error = session.run("b = bytearray(4 * 2**30)")
+        assert error == "MemoryError"
+    assert launcher.wait(timeout=30) is not None
+    assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
+
+
+def test_process_count_is_capped(
+    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cap = 40
+    monkeypatch.setenv("GRADER_SANDBOX_NPROC", str(cap))
+    session = Kernel(sandbox_config, tmp_path)
+    with session.client.setup_kernel():
+        pid = kernel_host_pid(session)
+        out, error = session.run(
+            "import os, time\n"
+            "started = 0\n"
+            "for _ in range(500):\n"
+            "    try:\n"
+            "        child = os.fork()\n"
+            "    except OSError:\n"
+            "        break\n"
+            "    if child == 0:\n"
+            "        time.sleep(60)\n"
+            "        os._exit(0)\n"
+            "    started += 1\n"
+            "print(started)"
+        )
+        assert error is None
+        started = int(out)
+        assert 0 < started < cap
+        assert len(pids_in_namespace_of(pid)) <= cap
+        launcher = session.launcher
+    assert launcher.wait(timeout=30) is not None
+    assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
+
+
+@pytest.mark.parametrize("now", [False, True], ids=["shutdown", "kill"])
+def test_children_are_killed_with_the_kernel(
+    sandbox_config: Config, tmp_path: Path, now: bool
+) -> None:
+    marker = f"sandbox-child-{uuid.uuid4().hex}"
+    session = Kernel(sandbox_config, tmp_path)
+    with session.client.setup_kernel():
+        out, error = session.run(
+            "import subprocess, sys\n"
+            "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(1000)', "
+            f"{marker!r}], start_new_session=True)\n"
+            "print(child.pid)"
+        )
+        assert error is None
+        assert wait_until(lambda: len(host_pids(marker)) == 1)  # visible from the host
+        if now:
+            # What jupyter_client does when a kernel does not stop: SIGKILL to its process group.
+            os.killpg(session.launcher.pid, signal.SIGKILL)
+            assert wait_until(lambda: session.launcher.poll() is not None)
+    assert wait_until(lambda: not host_pids(marker))
+
+
+def test_cpu_limit_ends_an_infinite_loop(
+    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("GRADER_SANDBOX_CPU_SECONDS", "5")
+    session = Kernel(sandbox_config, tmp_path, timeout=120)
+    with session.client.setup_kernel():
+        pid = kernel_host_pid(session)
+        launcher = session.launcher
+        with pytest.raises(DeadKernelError):
+            session.run("while True:\n    pass")
+        # SIGXCPU at the soft limit (128 + 24) or SIGKILL at the hard one (128 + 9).
+        assert launcher.wait(timeout=30) in {152, 137}
+    assert not Path(f"/proc/{pid}").exists()
+
+
+def _write_connection(path: Path, transport: str, ip: str) -> None:
+    info = {"transport": transport, "ip": ip, "key": "", "signature_scheme": "hmac-sha256"}
+    info.update({name: 1 for name in ("shell_port", "iopub_port", "stdin_port")})
+    info.update({"control_port": 2, "hb_port": 3})
+    path.write_text(json.dumps(info))
+
+
+def test_launcher_rejects_tcp_transport(tmp_path: Path) -> None:
+    connection = tmp_path / "kernel.json"
+    _write_connection(connection, "tcp", "127.0.0.1")
+    result = subprocess.run(
+        [sys.executable, str(LAUNCHER), "-f", str(connection)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "expected 'ipc'" in result.stderr
+
+
+def test_launcher_refuses_the_repository_as_working_directory(tmp_path: Path) -> None:
+    connection = tmp_path / "kernel.json"
+    _write_connection(connection, "ipc", str(tmp_path / "kernel-ipc"))
+    result = subprocess.run(
+        [sys.executable, str(LAUNCHER), "-f", str(connection)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "refusing to sandbox working directory" in result.stderr
+    assert not list(tmp_path.glob("kernel-ipc-*"))
