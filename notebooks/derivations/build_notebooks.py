@@ -45,8 +45,8 @@ Rodrigues' formula rests on: that matrix really is the cross product, it is skew
 and its square and cube obey the Lemma. Each claim is closed by an `assert` that fails if
 the claim is false, so the notebook runs to the end only if every claim holds.
 
-Components are written with subscripts, $a = (a_1, a_2, a_3)$; the lecture writes the same
-components as superscripts $a^1, a^2, a^3$.
+As in the lecture, components are written with superscripts, $a = (a^1, a^2, a^3)$, so
+$(a^1)^2$ is the square of the first component.
 """,
     ),
     code("imports", "import sympy as sp"),
@@ -56,10 +56,10 @@ components as superscripts $a^1, a^2, a^3$.
 ## The cross product as a matrix
 
 Writing out $a \times b$ component by component and reading off the coefficients of
-$b_1, b_2, b_3$ gives
+$b^1, b^2, b^3$ gives
 
 $$
-[a]_\times = \begin{bmatrix} 0 & -a_3 & a_2 \\ a_3 & 0 & -a_1 \\ -a_2 & a_1 & 0 \end{bmatrix}.
+[a]_\times = \begin{bmatrix} 0 & -a^3 & a^2 \\ a^3 & 0 & -a^1 \\ -a^2 & a^1 & 0 \end{bmatrix}.
 $$ (eq-d01-hat)
 
 SymPy confirms $[a]_\times b - a \times b = 0$ for symbolic $a$ and $b$ (SymPy's
@@ -69,7 +69,7 @@ SymPy confirms $[a]_\times b - a \times b = 0$ for symbolic $a$ and $b$ (SymPy's
     code(
         "cross-product",
         r"""
-a1, a2, a3, b1, b2, b3 = sp.symbols("a_1:4 b_1:4", real=True)
+a1, a2, a3, b1, b2, b3 = sp.symbols("a^1 a^2 a^3 b^1 b^2 b^3", real=True)
 a = sp.Matrix([a1, a2, a3])
 b = sp.Matrix([b1, b2, b3])
 A = sp.Matrix([[0, -a3, a2], [a3, 0, -a1], [-a2, a1, 0]])  # [a]_x
@@ -116,7 +116,7 @@ $$ (eq-d01-lemma-cube)
 *Why.* For any $b$, $[a]_\times^2 b = a \times (a \times b) = a (a \cdot b) - b (a \cdot a)$,
 which is $(a a^\top - \lVert a \rVert^2 I) b$. Multiplying the first identity on the right by
 $[a]_\times$ and using $a^\top [a]_\times = -([a]_\times a)^\top = 0$ gives the second.
-SymPy checks both as polynomial identities in $a_1, a_2, a_3$; no unit-length assumption
+SymPy checks both as polynomial identities in $a^1, a^2, a^3$; no unit-length assumption
 is made.
 """,
     ),
@@ -204,10 +204,10 @@ from IPython.display import Markdown, display
         r"""
 ## Applying $\lVert \omega \rVert = 1$ exactly
 
-The entries of every $W^n$ are polynomials in $\omega_1, \omega_2, \omega_3$. To impose
-$\omega_1^2 + \omega_2^2 + \omega_3^2 = 1$ exactly, each entry is divided (as a polynomial in
-$\omega_3$) by $\omega_1^2 + \omega_2^2 + \omega_3^2 - 1$ and replaced by the remainder; this is
-the same as replacing $\omega_3^2$ by $1 - \omega_1^2 - \omega_2^2$ everywhere. Two polynomial
+The entries of every $W^n$ are polynomials in $\omega^1, \omega^2, \omega^3$. To impose
+$(\omega^1)^2 + (\omega^2)^2 + (\omega^3)^2 = 1$ exactly, each entry is divided (as a polynomial in
+$\omega^3$) by $(\omega^1)^2 + (\omega^2)^2 + (\omega^3)^2 - 1$ and replaced by the remainder; this is
+the same as replacing $(\omega^3)^2$ by $1 - (\omega^1)^2 - (\omega^2)^2$ everywhere. Two polynomial
 matrices that have the same remainders are equal for every unit $\omega$. The helper
 `on_unit_sphere` does this reduction; a claim "$X = Y$ for unit $\omega$" is asserted as
 `on_unit_sphere(X - Y)` being the zero matrix.
@@ -216,7 +216,7 @@ matrices that have the same remainders are equal for every unit $\omega$. The he
     code(
         "setup",
         r"""
-w1, w2, w3 = sp.symbols("omega_1:4", real=True)
+w1, w2, w3 = sp.symbols("omega^1 omega^2 omega^3", real=True)
 omega = sp.Matrix([w1, w2, w3])
 W = sp.Matrix([[0, -w3, w2], [w3, 0, -w1], [-w2, w1, 0]])  # W = [omega]_x
 I3 = sp.eye(3)
@@ -336,13 +336,13 @@ $$
 $$ (eq-d02-pattern-general)
 
 With $\lVert a \rVert = 1$ this is the unit rule. These are plain polynomial identities in
-$a_1, a_2, a_3$ (no constraint to apply); SymPy checks them up to $n = 13$.
+$a^1, a^2, a^3$ (no constraint to apply); SymPy checks them up to $n = 13$.
 """,
     ),
     code(
         "general-pattern",
         r"""
-a1, a2, a3 = sp.symbols("a_1:4", real=True)
+a1, a2, a3 = sp.symbols("a^1 a^2 a^3", real=True)
 A = sp.Matrix([[0, -a3, a2], [a3, 0, -a1], [-a2, a1, 0]])  # [a]_x
 a_norm2 = a1**2 + a2**2 + a3**2
 
@@ -401,7 +401,7 @@ from IPython.display import display
     code(
         "setup",
         r"""
-w1, w2, w3 = sp.symbols("omega_1:4", real=True)
+w1, w2, w3 = sp.symbols("omega^1 omega^2 omega^3", real=True)
 tau = sp.Symbol("tau", real=True)
 W = sp.Matrix([[0, -w3, w2], [w3, 0, -w1], [-w2, w1, 0]])  # W = [omega]_x
 I3 = sp.eye(3)
@@ -560,7 +560,7 @@ $$ (eq-d03-rodrigues-general)
 With $a = \omega\tau$ and $\tau = 1$ this is the formula for a rotation vector. Below: the
 coefficient polynomials are checked against `series` for $N \le 20$, and the closed form is
 checked against the series of the matrix exponential itself, $\sum_{n \le 12} (A\tau)^n / n!$
-computed by matrix multiplication with $a_1, a_2, a_3$ free.
+computed by matrix multiplication with $a^1, a^2, a^3$ free.
 """,
     ),
     code(
@@ -592,7 +592,7 @@ for N in range(0, 21):
     code(
         "general-matrix-series",
         r"""
-a1, a2, a3 = sp.symbols("a_1:4", real=True)
+a1, a2, a3 = sp.symbols("a^1 a^2 a^3", real=True)
 A = sp.Matrix([[0, -a3, a2], [a3, 0, -a1], [-a2, a1, 0]])  # [a]_x
 N = 12
 matrix_series = sp.zeros(3, 3)
@@ -659,7 +659,7 @@ plt.show()
 # ---------------------------------------------------------------------------------------
 
 IDEAL_SETUP = r"""
-w1, w2, w3 = sp.symbols("omega_1:4", real=True)
+w1, w2, w3 = sp.symbols("omega^1 omega^2 omega^3", real=True)
 s, c, v = sp.symbols("s_tau c_tau v_tau", real=True)
 omega = sp.Matrix([w1, w2, w3])
 W = sp.Matrix([[0, -w3, w2], [w3, 0, -w1], [-w2, w1, 0]])  # W = [omega]_x
@@ -688,10 +688,10 @@ IDEAL_TEXT = r"""
 ## Working modulo the relations
 
 Rodrigues' formula is $R = I + s_\tau W + v_\tau W^2$. The entries of everything below are
-polynomials in $\omega_1, \omega_2, \omega_3, s_\tau, c_\tau, v_\tau$, subject to three
+polynomials in $\omega^1, \omega^2, \omega^3, s_\tau, c_\tau, v_\tau$, subject to three
 relations: $v_\tau = 1 - c_\tau$, $s_\tau^2 + c_\tau^2 = 1$, and $\lVert\omega\rVert^2 = 1$.
 These three polynomials form a Gröbner basis (their leading terms $v_\tau$, $s_\tau^2$,
-$\omega_3^2$ share no variable; SymPy confirms it), so `normal_form` (SymPy's `reduced`)
+$(\omega^3)^2$ share no variable; SymPy confirms it), so `normal_form` (SymPy's `reduced`)
 returns a unique remainder: a claim $X = Y$ holds for every unit $\omega$ and every $\tau$ when
 `normal_form(X - Y)` is zero.
 """
@@ -742,24 +742,24 @@ The lecture prints $R$ in two expanded forms. Corrected, they read
 
 $$
 R = \begin{bmatrix}
-1 - v_\tau(\omega_2^2 + \omega_3^2) & \omega_1\omega_2 v_\tau - \omega_3 s_\tau & \omega_1\omega_3 v_\tau + \omega_2 s_\tau \\
-\omega_1\omega_2 v_\tau + \omega_3 s_\tau & 1 - v_\tau(\omega_1^2 + \omega_3^2) & \omega_2\omega_3 v_\tau - \omega_1 s_\tau \\
-\omega_1\omega_3 v_\tau - \omega_2 s_\tau & \omega_2\omega_3 v_\tau + \omega_1 s_\tau & 1 - v_\tau(\omega_1^2 + \omega_2^2)
+1 - v_\tau((\omega^2)^2 + (\omega^3)^2) & \omega^1\omega^2 v_\tau - \omega^3 s_\tau & \omega^1\omega^3 v_\tau + \omega^2 s_\tau \\
+\omega^1\omega^2 v_\tau + \omega^3 s_\tau & 1 - v_\tau((\omega^1)^2 + (\omega^3)^2) & \omega^2\omega^3 v_\tau - \omega^1 s_\tau \\
+\omega^1\omega^3 v_\tau - \omega^2 s_\tau & \omega^2\omega^3 v_\tau + \omega^1 s_\tau & 1 - v_\tau((\omega^1)^2 + (\omega^2)^2)
 \end{bmatrix}
 $$ (eq-d04-expanded-1)
 
 $$
 R = \begin{bmatrix}
-\omega_1^2 v_\tau + c_\tau & \omega_1\omega_2 v_\tau - \omega_3 s_\tau & \omega_1\omega_3 v_\tau + \omega_2 s_\tau \\
-\omega_1\omega_2 v_\tau + \omega_3 s_\tau & \omega_2^2 v_\tau + c_\tau & \omega_2\omega_3 v_\tau - \omega_1 s_\tau \\
-\omega_1\omega_3 v_\tau - \omega_2 s_\tau & \omega_2\omega_3 v_\tau + \omega_1 s_\tau & \omega_3^2 v_\tau + c_\tau
+(\omega^1)^2 v_\tau + c_\tau & \omega^1\omega^2 v_\tau - \omega^3 s_\tau & \omega^1\omega^3 v_\tau + \omega^2 s_\tau \\
+\omega^1\omega^2 v_\tau + \omega^3 s_\tau & (\omega^2)^2 v_\tau + c_\tau & \omega^2\omega^3 v_\tau - \omega^1 s_\tau \\
+\omega^1\omega^3 v_\tau - \omega^2 s_\tau & \omega^2\omega^3 v_\tau + \omega^1 s_\tau & (\omega^3)^2 v_\tau + c_\tau
 \end{bmatrix}
 $$ (eq-d04-expanded-2)
 
 > **Note (lecture erratum 4).** In the first printed form, entry (3,2) lacks the index of $\omega$
-> (it is $\omega_2\omega_3 v_\tau + \omega_1 s_\tau$) and entry (3,3) reads $(\omega')^2$ where
-> $\omega_1^2$ is meant. The second form's (3,2) is $\omega_2\omega_3 v_\tau + \omega_1 s_\tau$ and
-> its (3,3) is $\omega_3^2 v_\tau + c_\tau$.
+> (it is $\omega^2\omega^3 v_\tau + \omega^1 s_\tau$) and entry (3,3) reads $(\omega')^2$ where
+> $(\omega^1)^2$ is meant. The second form's (3,2) is $\omega^2\omega^3 v_\tau + \omega^1 s_\tau$ and
+> its (3,3) is $(\omega^3)^2 v_\tau + c_\tau$.
 
 All nine entries of both forms are checked against $I + s_\tau W + v_\tau W^2$.
 """,
@@ -792,7 +792,7 @@ form_2
         "typos-text",
         r"""
 The misprinted entries are really wrong, not just differently written: reading the missing
-index in (3,2) as 2 or 3, or $(\omega')^2$ in (3,3) as $\omega_3^2$, gives a matrix that differs
+index in (3,2) as 2 or 3, or $(\omega')^2$ in (3,3) as $(\omega^3)^2$, gives a matrix that differs
 from $R$ for general $\omega$ and $\tau$.
 """,
     ),
@@ -854,8 +854,8 @@ $$
 R - R^\top = 2 s_\tau W ,
 $$ (eq-d05-skew-part)
 
-whose entries below the diagonal are $r_{32} - r_{23} = 2\omega_1 s_\tau$,
-$r_{13} - r_{31} = 2\omega_2 s_\tau$, $r_{21} - r_{12} = 2\omega_3 s_\tau$. The axis is fixed by
+whose entries below the diagonal are $r_{32} - r_{23} = 2\omega^1 s_\tau$,
+$r_{13} - r_{31} = 2\omega^2 s_\tau$, $r_{21} - r_{12} = 2\omega^3 s_\tau$. The axis is fixed by
 $R$: $R\omega = \omega$.
 
 > **Note (lecture erratum 5).** The lecture writes
@@ -926,7 +926,7 @@ $$
 \frac{R + I}{2} = I + W^2 = \omega\omega^\top .
 $$ (eq-d05-axis-at-pi)
 
-Column $j$ of $\omega\omega^\top$ is $\omega_j\,\omega$ and its diagonal entry is $\omega_j^2$. The
+Column $j$ of $\omega\omega^\top$ is $\omega^j\,\omega$ and its diagonal entry is $(\omega^j)^2$. The
 diagonal sums to $1$, so its largest entry is at least $1/3$; dividing that column by the square
 root of its diagonal entry gives $\pm\omega$ (checked below as $x x^\top = \omega\omega^\top$ for the
 normalised column $x$). Both signs are correct: $(\omega, \pi)$ and $(-\omega, \pi)$ give the
@@ -1027,7 +1027,7 @@ inside $(0, \pi)$ but not at the ends:
   is garbage.
 * **$\tau \to 0$.** The product $\tau / (2\sin\tau)$ is well conditioned, so the rotation vector
   stays accurate while the formula can be evaluated at all. But once $\cos\tau$ rounds to
-  exactly $1$ (for $\tau$ below about $2 \cdot 10^{-8}$), the recovered angle is $0$ and the
+  exactly $1$ (for $\tau$ below about $10^{-8}$), the recovered angle is $0$ and the
   formula is $0/0$ = NaN.
 
 A robust logarithm switches method near $\pi$ (the symmetric part, as above) and uses a series
@@ -1303,7 +1303,7 @@ display(Markdown("\n".join(rows)))
         "threshold-summary",
         r"""
 With one term ($f \approx f(0)$) the branch is exact to rounding only below about $10^{-8}$;
-with three or four terms it covers angles of order $10^{-3}$ to $10^{-2}$. The thresholds grow
+with three or four terms it covers angles up to about $0.01$ to $0.07$. The thresholds grow
 with $k$, stay far below $1$, and for $k = 1$ agree with the closed form
 $\tau_1 = \sqrt{\varepsilon\, f(0)/\lvert c_1\rvert}$:
 """,
@@ -1336,7 +1336,12 @@ def build_notebooks() -> dict[str, NotebookNode]:
     for name, cells in NOTEBOOKS.items():
         nb = nbformat.v4.new_notebook(
             cells=[nbformat.from_dict(cell) for cell in cells],
-            metadata={"kernelspec": KERNELSPEC, "language_info": {"name": "python"}},
+            metadata={
+                "kernelspec": KERNELSPEC,
+                "language_info": {"name": "python"},
+                # the book renders text/markdown outputs (the tables) as MyST, not CommonMark
+                "mystnb": {"render_markdown_format": "myst"},
+            },
         )
         nbformat.validate(nb)
         notebooks[name] = nb
