@@ -1,0 +1,388 @@
+"""End to end: release, autograde, feedback and grades of the exercise with the real nbgrader,
+on a temporary copy of the course. One autograde batch grades every submission below."""
+
+from __future__ import annotations
+
+import csv
+import html
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+ASSIGNMENT = "so3-exp-log"
+NOTEBOOK = "so3_exp_log"
+FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3")
+
+pytestmark = pytest.mark.slow
+
+# Realistic wrong answers: {answer cell id: code}. Cells not named keep the source solution.
+TEXTBOOK_LOG = """\
+def log_so3(R):
+    R = np.asarray(R, dtype=float)
+    tau = np.arccos((np.trace(R) - 1) / 2)
+    if tau == 0:
+        return np.zeros(3)
+    W = (R - R.T) / (2 * np.sin(tau))
+    return tau * np.array([W[2, 1], W[0, 2], W[1, 0]])
+"""
+EXP_UNIT_AXIS = """\
+def exp_so3(w):
+    W = hat(w)
+    tau = np.linalg.norm(w)
+    return np.eye(3) + np.sin(tau) * W + (1 - np.cos(tau)) * W @ W
+"""
+HAT_TRANSPOSED = """\
+def hat(w):
+    x, y, z = w
+    return np.array([[0, z, -y], [-z, 0, x], [y, -x, 0]])
+"""
+EXP_ZERO_DIVISION = """\
+def exp_so3(w):
+    w = np.asarray(w, dtype=float)
+    tau = np.linalg.norm(w)
+    W = hat(w / tau)
+    return np.eye(3) + np.sin(tau) * W + (1 - np.cos(tau)) * (W @ W)
+"""
+VEE_WRONG_ENTRIES = """\
+def vee(W):
+    return np.array([W[1, 2], W[0, 2], W[0, 1]])
+"""
+LOG_ENDLESS = """\
+def log_so3(R):
+    while True:
+        pass
+"""
+# Right answers that warn and print to stderr: no cell may lose points for that.
+EXP_NOISY = """\
+import sys
+
+
+def exp_so3(w):
+    w = np.asarray(w, dtype=float)
+    tau = np.linalg.norm(w)
+    W = hat(w)
+    print("exp_so3 called", file=sys.stderr)
+    with np.errstate(all="warn"):
+        a = np.where(tau > 1e-4, np.sin(tau) / tau, 1 - tau**2 / 6)
+        b = np.where(tau > 1e-4, (1 - np.cos(tau)) / tau**2, 0.5 - tau**2 / 24)
+    return np.eye(3) + a * W + b * (W @ W)
+"""
+
+
+def degrees(solution_log: str) -> str:
+    return (
+        solution_log.replace("def log_so3(R):", "def log_radians(R):")
+        + "\n\ndef log_so3(R):\n    return np.degrees(log_radians(R))\n"
+    )
+
+
+def noisy_log(solution_log: str) -> str:
+    return (
+        "import warnings\n\n\n"
+        + solution_log.replace("def log_so3(R):", "def log_quiet(R):")
+        + '\n\ndef log_so3(R):\n    warnings.warn("log_so3: a warning of the student")\n'
+        "    return log_quiet(R)\n"
+    )
+
+
+def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
+    """The source notebook's answers, without the solution delimiters (what a student types)."""
+    return {
+        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
+        for cell in source.cells
+        if cell.metadata.get("nbgrader", {}).get("solution")
+    }
+
+
+def run(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    env.pop("SO3_GRADEBOOK_URL", None)
+    result = subprocess.run(
+        [PY, *args], cwd=cwd, capture_output=True, text=True, timeout=600, env=env
+    )
+    if check and result.returncode != 0:
+        raise AssertionError(f"{args} failed:\n{result.stdout}\n{result.stderr}")
+    return result
+
+
+@pytest.fixture(scope="module")
+def course(tmp_path_factory) -> dict:
+    """A copy of the course, released, with every submission graded, fed back and exported."""
+    tmp = tmp_path_factory.mktemp("course")
+    (tmp / "grader").mkdir()
+    for name in ("nbgrader_config.py", "course.py", "make_assignment.py"):
+        shutil.copy(ROOT / "grader" / name, tmp / "grader" / name)
+    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp / "notebooks" / ASSIGNMENT)
+
+    release = run("grader/course.py", "release", cwd=tmp)
+    released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    source = nbformat.read(tmp / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
+    answers = solution_code(source)
+
+    def submit(student: str, overrides: dict[str, str] | None = None, blank: bool = False):
+        nb = nbformat.read(released, as_version=4)
+        if not blank:
+            for cell in nb.cells:
+                if cell.id in answers:
+                    cell.source = (overrides or {}).get(cell.id, answers[cell.id])
+        folder = tmp / "grader" / "submitted" / student / ASSIGNMENT
+        folder.mkdir(parents=True)
+        nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
+
+    log_answer = answers["log_so3_answer"]
+    submit("full")
+    submit("blank", blank=True)
+    submit("textbook_log", {"log_so3_answer": TEXTBOOK_LOG})
+    submit("exp_unit_axis", {"exp_so3_answer": EXP_UNIT_AXIS})
+    submit("hat_transposed", {"hat_answer": HAT_TRANSPOSED})
+    submit("log_degrees", {"log_so3_answer": degrees(log_answer)})
+    submit("exp_zero_division", {"exp_so3_answer": EXP_ZERO_DIVISION})
+    submit("vee_wrong_entries", {"vee_answer": VEE_WRONG_ENTRIES})
+    submit("endless_log", {"log_so3_answer": LOG_ENDLESS})
+    submit(
+        "noisy_but_right", {"exp_so3_answer": EXP_NOISY, "log_so3_answer": noisy_log(log_answer)}
+    )
+    broken = tmp / "grader" / "submitted" / "broken_json" / ASSIGNMENT
+    broken.mkdir(parents=True)
+    (broken / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": "code", "source": ')
+
+    autograde = run("grader/course.py", "autograde", cwd=tmp, check=False)
+    feedback = run("grader/course.py", "feedback", cwd=tmp)
+    grades = run("grader/course.py", "grades", cwd=tmp)
+    with (tmp / "grader" / "grades-by-question.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    with (tmp / "grader" / "grades.csv").open() as handle:
+        totals = {row["student_id"]: row for row in csv.DictReader(handle)}
+    scores = {(r["student"], r["grade_id"]): r["score"] for r in rows}
+    max_scores = {r["grade_id"]: float(r["max_score"]) for r in rows}
+    return {
+        "tmp": tmp,
+        "source": source,
+        "answers": answers,
+        "released": released,
+        "release": release,
+        "autograde": autograde,
+        "feedback": feedback,
+        "grades": grades,
+        "rows": rows,
+        "scores": scores,
+        "max_scores": max_scores,
+        "totals": totals,
+    }
+
+
+def graded_ids(course: dict, function: str) -> list[str]:
+    return [
+        g
+        for g, m in course["max_scores"].items()
+        if m > 0 and re.fullmatch(rf"{function}_[a-z_]+", g)
+    ]
+
+
+def assert_points(course: dict, student: str, *, lose: list[str], keep: list[str]) -> None:
+    """Each grade id in lose scores 0; every cell of the functions in keep scores full."""
+    scores, max_scores = course["scores"], course["max_scores"]
+    for grade_id in lose:
+        assert float(scores[(student, grade_id)]) == 0, f"{student} kept {grade_id}"
+    for function in keep:
+        for grade_id in graded_ids(course, function):
+            assert float(scores[(student, grade_id)]) == max_scores[grade_id], (
+                f"{student} lost {grade_id}"
+            )
+
+
+def test_release_puts_the_assignment_in_the_gradebook(course) -> None:
+    assert "released so3-exp-log" in course["release"].stdout
+    assert course["released"].is_file()
+    total = sum(course["max_scores"].values())
+    assert f"({total:g} points)" in course["release"].stdout
+
+
+def test_source_solution_scores_full_marks_and_blank_scores_zero(course) -> None:
+    totals = course["totals"]
+    assert totals["full"]["status"] == "graded"
+    assert float(totals["full"]["score"]) == float(totals["full"]["max_score"]) > 0
+    assert totals["blank"]["status"] == "graded"
+    assert float(totals["blank"]["score"]) == 0
+    assert_points(course, "full", lose=[], keep=list(FUNCTIONS))
+
+
+def test_warnings_and_stderr_of_student_code_cost_nothing(course) -> None:
+    assert_points(course, "noisy_but_right", lose=[], keep=list(FUNCTIONS))
+
+
+def test_textbook_log_fails_near_pi_and_keeps_the_other_functions(course) -> None:
+    assert_points(
+        course,
+        "textbook_log",
+        lose=["log_so3_near_pi", "log_so3_at_pi", "log_so3_rounding", "log_so3_tiny"],
+        keep=["hat", "vee", "exp_so3"],
+    )
+    assert float(course["scores"][("textbook_log", "log_so3_generic")]) > 0
+
+
+def test_exp_assuming_a_unit_axis_loses_exp_only(course) -> None:
+    assert_points(
+        course,
+        "exp_unit_axis",
+        lose=["exp_so3_generic", "exp_so3_large", "exp_so3_near_pi"],
+        keep=["hat", "vee", "log_so3"],
+    )
+
+
+def test_transposed_hat_loses_hat_and_exp_that_uses_it(course) -> None:
+    assert_points(
+        course,
+        "hat_transposed",
+        lose=["hat_generic", "hat_special", "exp_so3_generic"],
+        keep=["vee", "log_so3"],
+    )
+
+
+def test_log_in_degrees_loses_log_only(course) -> None:
+    assert_points(
+        course,
+        "log_degrees",
+        lose=["log_so3_generic", "log_so3_near_pi", "log_so3_at_pi"],
+        keep=["hat", "vee", "exp_so3"],
+    )
+
+
+def test_exp_dividing_by_zero_loses_the_tiny_angles_only(course) -> None:
+    assert_points(
+        course, "exp_zero_division", lose=["exp_so3_tiny"], keep=["hat", "vee", "log_so3"]
+    )
+    for grade_id in ("exp_so3_generic", "exp_so3_large", "exp_so3_near_pi"):
+        score = float(course["scores"][("exp_zero_division", grade_id)])
+        assert score == course["max_scores"][grade_id]
+
+
+def test_vee_reading_wrong_entries_loses_vee(course) -> None:
+    # log_so3 of the source solution calls vee, so it may lose too; hat and exp may not
+    assert_points(
+        course,
+        "vee_wrong_entries",
+        lose=["vee_generic", "vee_rounding"],
+        keep=["hat", "exp_so3"],
+    )
+
+
+def test_endless_loop_costs_only_the_cells_calling_that_function(course) -> None:
+    assert_points(
+        course, "endless_log", lose=graded_ids(course, "log_so3"), keep=["hat", "vee", "exp_so3"]
+    )
+
+
+def test_broken_submission_is_reported_and_the_rest_are_graded(course) -> None:
+    out = course["autograde"].stdout
+    assert course["autograde"].returncode == 1
+    students = sorted({s for s, _ in course["scores"]})
+    for student in students:
+        assert re.search(rf"^\[\d+/\d+\] {student}:", out, re.M), f"no progress line: {student}"
+        if student != "broken_json":
+            assert f"warning: unknown student '{student}'" in out
+    summary = out.split("could not be graded:")[-1]
+    assert "broken_json" in summary and "JSON" in summary
+    assert "full" not in summary
+    assert f"graded {len(students) - 1} of {len(students)} submissions" in out
+    totals = course["totals"]
+    assert totals["broken_json"]["status"] == "ungraded"
+    assert totals["broken_json"]["score"] == "ungraded"
+    broken_rows = [r for r in course["rows"] if r["student"] == "broken_json"]
+    assert broken_rows and all(r["score"] == "ungraded" for r in broken_rows)
+
+
+def test_grades_by_question_has_every_grade_cell_per_student(course) -> None:
+    rows = course["rows"]
+    assert list(rows[0]) == [
+        "student",
+        "assignment",
+        "notebook",
+        "grade_id",
+        "score",
+        "max_score",
+        "status",
+    ]
+    grade_ids = {
+        c.metadata.nbgrader.grade_id
+        for c in course["source"].cells
+        if c.metadata.get("nbgrader", {}).get("grade")
+    }
+    for student in {r["student"] for r in rows}:
+        assert {r["grade_id"] for r in rows if r["student"] == student} == grade_ids
+
+
+def hidden_material(course: dict) -> list[str]:
+    """Strings that only the instructor may see: blobs, hidden-test and solution lines."""
+    strings = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "END SOLUTION"]
+    for cell in course["source"].cells:
+        strings += re.findall(r'unpack\("([A-Za-z0-9+/=]{40})', cell.source)
+    for code in course["answers"].values():
+        strings += [
+            line.strip()
+            for line in code.splitlines()
+            if len(line.strip()) > 25 and not line.strip().startswith(("def ", '"""'))
+        ]
+    return strings
+
+
+def test_student_version_holds_no_solution_hidden_test_or_expected_value(course) -> None:
+    text = course["released"].read_text()
+    nb = nbformat.reads(text, as_version=4)
+    assert 'unpack("' not in text and "HIDDEN TESTS" not in text
+    leaked = [s for s in hidden_material(course) if s in text]
+    assert not leaked, f"the student version shows: {leaked[:3]}"
+    answers = [c for c in nb.cells if c.metadata.get("nbgrader", {}).get("solution")]
+    assert len(answers) == 4 and all("raise NotImplementedError()" in c.source for c in answers)
+
+
+def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course) -> None:
+    feedback = course["tmp"] / "grader" / "feedback"
+    pages = sorted(feedback.glob(f"*/{ASSIGNMENT}/{NOTEBOOK}.html"))
+    assert len(pages) == len({s for s, _ in course["scores"]}) - 1  # all but the broken one
+    blobs = [s for s in hidden_material(course) if "SOLUTION" not in s and " " not in s]
+    for page in pages:
+        text = page.read_text()
+        assert "HIDDEN TESTS" not in text and "unpack(&quot;" not in text, page
+        assert not [b for b in blobs if b in text], page
+    blank = (feedback / "blank" / ASSIGNMENT / f"{NOTEBOOK}.html").read_text()
+    leaked = [s for s in hidden_material(course) if html.escape(s) in blank or s in blank]
+    assert not leaked, f"feedback of the blank submission shows {leaked[:3]}"
+    textbook = html.unescape(
+        (feedback / "textbook_log" / ASSIGNMENT / f"{NOTEBOOK}.html").read_text()
+    )
+    message = re.search(
+        r"log_so3: for rotations within 1e-4 \.\.\. 1e-14 of pi the (result is off by|function)"
+        r".{0,600}?worst input: np\.array\(.{0,600}?chapter \"The logarithm\"",
+        textbook,
+        re.S,
+    )
+    assert message, "the near-pi failure message is missing from the feedback"
+
+
+def test_students_validate_with_nbgrader(course, tmp_path) -> None:
+    nbgrader = str(Path(PY).parent / "nbgrader")
+    good = tmp_path / "good"
+    good.mkdir()
+    shutil.copy(
+        course["tmp"] / "grader" / "submitted" / "full" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", good
+    )
+    result = subprocess.run(
+        [nbgrader, "validate", f"{NOTEBOOK}.ipynb"], cwd=good, capture_output=True, text=True
+    )
+    assert "Success! Your notebook passes all the tests." in result.stdout, result.stdout
+    blank = tmp_path / "blank"
+    blank.mkdir()
+    shutil.copy(course["released"], blank)
+    result = subprocess.run(
+        [nbgrader, "validate", f"{NOTEBOOK}.ipynb"], cwd=blank, capture_output=True, text=True
+    )
+    assert "VALIDATION FAILED" in result.stdout, result.stdout
