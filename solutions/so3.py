@@ -209,15 +209,15 @@ def _exp_block(w: FloatArray, R: FloatArray, ws: FloatArray, offset: int, batch:
         np.multiply(x, x, out=t2)
         t2 += np.multiply(y, y, out=u)
         t2 += np.multiply(z, z, out=u)
-    finite = bool(np.isfinite(t2).all())
+    # One pass each, no temporaries: the max is NaN or inf where some |w|**2 is not finite.
+    finite = bool(t2.max() < np.inf)
     if not finite and not np.isfinite(w).all():
         bad = ~np.isfinite(w).all(axis=-1)
         raise ValueError(
             "w must have finite entries; found NaN or infinity"
             + _at(offset + int(np.argmax(bad)), batch)
         )
-    small = t2 < EXP_SERIES_MAX_ANGLE_SQ
-    if finite and not small.any():
+    if finite and t2.min() >= EXP_SERIES_MAX_ANGLE_SQ:
         quarter = np.sqrt(t2, out=u)
         quarter *= 0.25
         t = np.tan(quarter, out=v)
@@ -225,6 +225,7 @@ def _exp_block(w: FloatArray, R: FloatArray, ws: FloatArray, offset: int, batch:
     else:
         # Per element: series where small, closed form elsewhere, overflow-safe norm where
         # |w|**2 overflowed. Each element gets the formula it would get on its own.
+        small = t2 < EXP_SERIES_MAX_ANGLE_SQ
         s2 = t2[small]
         dk[small] = 1.0 - s2 * (1.0 / 24.0 - s2 * (1.0 / 1920.0))
         q0[small] = 1.0 - s2 * (0.125 - s2 * (1.0 / 384.0))
