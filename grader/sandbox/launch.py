@@ -187,12 +187,13 @@ def _system_binds() -> list[str]:
 
 
 def _parent_dirs(dest: str, made: set[str]) -> list[str]:
-    """Create the missing parents of a mount point with mode 0755 (bwrap's default is 0700)."""
+    """Create the missing parents of a mount point, traversable but not writable (mode 0555;
+    bwrap's default, 0700, would lock out the unprivileged kernel)."""
     args: list[str] = []
     for parent in reversed(Path(dest).parents):
         if str(parent) not in made:
             made.add(str(parent))
-            args += ["--perms", "0755", "--dir", str(parent)]
+            args += ["--perms", "0555", "--dir", str(parent)]
     return args
 
 
@@ -244,7 +245,8 @@ def build_command(
     cmd += _python_binds(made)
     cmd += _bind("--bind", str(ipc_host_dir), ipc_dir, made)
     cmd += _bind("--bind", str(work_copy), str(workdir), made)
-    cmd += ["--chdir", str(workdir)]
+    # The root tmpfs that holds the mount points: read-only (not recursive: /tmp stays writable).
+    cmd += ["--remount-ro", "/", "--chdir", str(workdir)]
     env = {
         "PATH": f"{sys.prefix}/bin:/usr/local/bin:/usr/bin:/bin",
         "HOME": "/tmp",
