@@ -39,11 +39,12 @@ FloatArray = NDArray[np.float64]
 EXP_SERIES_MAX_ANGLE_SQ: float = 1e-6
 """``exp_so3`` uses Taylor series where ``tau**2 = |w|**2`` is below this (``tau < 1e-3``).
 
-The closed forms ``sin(tau/2)/tau`` and ``cos(tau/2)`` have no cancellation at any angle, so the
-series is only needed where ``tau = sqrt(|w|**2)`` divides 0 by 0 or loses digits to underflow
-(``|w|**2`` below 2.2e-308 is subnormal). The series kept (up to ``tau**4``) has truncation
-error below ``tau**6/46080 < 2.2e-23`` at the threshold, far under float64 eps (2.2e-16), so
-both sides of the threshold agree to rounding.
+The closed forms of ``2 sin(tau/2)/tau`` and ``cos(tau/2)`` have no cancellation at any angle,
+so the series is only needed where ``tau = sqrt(|w|**2)`` divides 0 by 0 or loses digits to
+underflow (``|w|**2`` below 2.2e-308 is subnormal). The series kept (up to ``tau**4``) have
+truncation error below ``tau**6/46080 < 2.2e-23`` at the threshold, far under float64 eps
+(2.2e-16), so both sides of the threshold agree to rounding; the threshold sits far above the
+underflow range and far below angles where the series would need more terms.
 """
 
 LOG_SERIES_MAX_SIN_SQ: float = 1e-6
@@ -61,9 +62,11 @@ LOG_SYMMETRIC_MAX_COS: float = 0.0
 
 The skew part ``(R - R^T)/2 = sin(tau) W`` amplifies the rounding of ``R`` (about eps) by
 ``tau/sin(tau)``, which is unbounded as ``tau -> pi``; the symmetric part
-``(R + R^T)/2 - cos(tau) I = v_tau omega omega^T`` amplifies it by ``1/v_tau <= 1`` once
-``tau >= pi/2``. At ``tau = pi/2`` (``cos(tau) = 0``) the first factor is ``pi/2`` and the
-second is 1, both harmless, so the switch is placed there.
+``(R + R^T)/2 - cos(tau) I = v_tau omega omega^T`` amplifies it by about
+``1/(v_tau |omega_k|) <= sqrt(3)`` (column ``k`` of the largest diagonal entry,
+``omega_k**2 >= 1/3``) once ``tau >= pi/2`` (``v_tau >= 1``), but without bound as
+``tau -> 0``. At ``tau = pi/2`` (``cos(tau) = 0``) both factors are below 2, so the switch is
+placed there.
 """
 
 ORTHOGONALITY_TOL: float = 1e-6
@@ -200,7 +203,9 @@ def _half_angle_from_tan(
     q0 /= one_plus_tt
 
 
-def _exp_block(w: FloatArray, R: FloatArray, ws: FloatArray, offset: int, batch: tuple) -> None:
+def _exp_block(
+    w: FloatArray, R: FloatArray, ws: FloatArray, offset: int, batch: tuple[int, ...]
+) -> None:
     """``R[:] = exp_so3(w)`` for one block of ``n`` rotation vectors, in the workspace ``ws``."""
     n = w.shape[0]
     x, y, z = w[:, 0], w[:, 1], w[:, 2]
@@ -280,11 +285,13 @@ def exp_so3(w: ArrayLike) -> FloatArray:
 
     ``exp([w]x) = I + (sin tau / tau) [w]x + ((1 - cos tau) / tau**2) [w]x**2``, ``tau = |w|``.
 
-    Computed in the half-angle form, which has no cancellation at any angle: with
-    ``q = (sin(tau/2)/tau) w`` and ``q0 = cos(tau/2)``,
-    ``sin tau / tau = 2 q0 sin(tau/2)/tau`` and ``(1 - cos tau)/tau**2 = 2 (sin(tau/2)/tau)**2``,
-    so ``R = I + 2 q0 [q]x + 2 [q]x**2``, entry by entry
-    ``R[i,i] = 1 - 2 (|q|**2 - q_i**2)``, ``R[i,j] = 2 (q_i q_j - q0 eps_ijk q_k)``.
+    Computed in the half-angle (unit quaternion) form, which has no cancellation at any angle:
+    with ``q0 = cos(tau/2)`` and ``q = (sin(tau/2)/tau) w`` (so ``sin tau / tau =
+    2 q0 sin(tau/2)/tau`` and ``(1 - cos tau)/tau**2 = 2 (sin(tau/2)/tau)**2``),
+    ``R = (q0**2 - |q|**2) I + 2 q q^T + 2 q0 [q]x``, entry by entry
+    ``R[i,i] = (q0**2 + q_i**2) - (q_j**2 + q_k**2)``, ``R[i,j] = 2 (q_i q_j - q0 eps_ijk q_k)``.
+    Both half-angle values come from one ``t = tan(tau/4)``: ``sin(tau/2) = 2t/(1 + t**2)``,
+    ``cos(tau/2) = (1 - t)(1 + t)/(1 + t**2)``.
     For ``tau**2 < EXP_SERIES_MAX_ANGLE_SQ``: ``2 sin(tau/2)/tau = 1 - tau**2/24 + tau**4/1920``,
     ``cos(tau/2) = 1 - tau**2/8 + tau**4/384``.
     Shape ``(..., 3) -> (..., 3, 3)``.
@@ -337,7 +344,7 @@ def exp_so3_axis_angle(
 
 
 def _log_block(
-    R: FloatArray, out: FloatArray, offset: int, batch: tuple, tol: float, name: str = "R"
+    R: FloatArray, out: FloatArray, offset: int, batch: tuple[int, ...], tol: float, name: str = "R"
 ) -> None:
     """``out[:] = log_so3(R)`` for one block of matrices, after checking they are rotations."""
     r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
