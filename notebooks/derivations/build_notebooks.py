@@ -738,15 +738,7 @@ assert normal_form(R.det() - 1) == 0
         r"""
 ## The expanded matrix, entry by entry
 
-The lecture prints $R$ in two expanded forms. Corrected, they read
-
-$$
-R = \begin{bmatrix}
-1 - v_\tau((\omega^2)^2 + (\omega^3)^2) & \omega^1\omega^2 v_\tau - \omega^3 s_\tau & \omega^1\omega^3 v_\tau + \omega^2 s_\tau \\
-\omega^1\omega^2 v_\tau + \omega^3 s_\tau & 1 - v_\tau((\omega^1)^2 + (\omega^3)^2) & \omega^2\omega^3 v_\tau - \omega^1 s_\tau \\
-\omega^1\omega^3 v_\tau - \omega^2 s_\tau & \omega^2\omega^3 v_\tau + \omega^1 s_\tau & 1 - v_\tau((\omega^1)^2 + (\omega^2)^2)
-\end{bmatrix}
-$$ (eq-d04-expanded-1)
+The lecture prints $R$ in two expanded forms. Corrected, the second reads
 
 $$
 R = \begin{bmatrix}
@@ -754,12 +746,23 @@ R = \begin{bmatrix}
 \omega^1\omega^2 v_\tau + \omega^3 s_\tau & (\omega^2)^2 v_\tau + c_\tau & \omega^2\omega^3 v_\tau - \omega^1 s_\tau \\
 \omega^1\omega^3 v_\tau - \omega^2 s_\tau & \omega^2\omega^3 v_\tau + \omega^1 s_\tau & (\omega^3)^2 v_\tau + c_\tau
 \end{bmatrix}
-$$ (eq-d04-expanded-2)
+$$ (eq-d04-expanded)
+
+and the first has the same off-diagonal entries, with the diagonal written as
+
+$$
+r_{11} = 1 - v_\tau\big((\omega^2)^2 + (\omega^3)^2\big), \quad
+r_{22} = 1 - v_\tau\big((\omega^1)^2 + (\omega^3)^2\big), \quad
+r_{33} = 1 - v_\tau\big((\omega^1)^2 + (\omega^2)^2\big)
+$$
+
+(equal to the second form's diagonal because $(\omega^1)^2 + (\omega^2)^2 + (\omega^3)^2 = 1$ and
+$1 - v_\tau = c_\tau$).
 
 > **Note (lecture erratum 4).** In the first printed form, entry (3,2) lacks the index of $\omega$
 > (it is $\omega^2\omega^3 v_\tau + \omega^1 s_\tau$) and entry (3,3) reads $(\omega')^2$ where
-> $(\omega^1)^2$ is meant. The second form's (3,2) is $\omega^2\omega^3 v_\tau + \omega^1 s_\tau$ and
-> its (3,3) is $(\omega^3)^2 v_\tau + c_\tau$.
+> $(\omega^1)^2$ is meant. In the second form, (3,2) is $\omega^2\omega^3 v_\tau + \omega^1 s_\tau$ and
+> (3,3) is $(\omega^3)^2 v_\tau + c_\tau$.
 
 All nine entries of both forms are checked against $I + s_\tau W + v_\tau W^2$.
 """,
@@ -1145,6 +1148,7 @@ $\varepsilon = 2^{-52}$ is the double-precision machine epsilon.
     code(
         "imports",
         r"""
+import functools
 import math
 
 import mpmath
@@ -1193,7 +1197,12 @@ cosc_expected = sum((-1) ** j * tau ** (2 * j) / sp.factorial(2 * j + 2) for j i
 assert sp.expand(series[SINC] - sinc_expected) == 0
 assert sp.expand(series[COSC] - cosc_expected) == 0
 
-log_coefficients = [sp.Rational(1, 2), sp.Rational(1, 12), sp.Rational(7, 720), sp.Rational(31, 30240)]
+log_coefficients = [
+    sp.Rational(1, 2),
+    sp.Rational(1, 12),
+    sp.Rational(7, 720),
+    sp.Rational(31, 30240),
+]
 for j, expected in enumerate(log_coefficients):
     assert series[LOGC].coeff(tau, 2 * j) == expected, j
 assert all(series[LOGC].coeff(tau, 2 * j) > 0 for j in range(ORDER // 2))
@@ -1227,14 +1236,19 @@ def cosc_reference(t):
     return float(2 * mpmath.sin(t / 2) ** 2 / t**2)  # = (1 - cos t) / t^2, no cancellation
 
 
+def relative_error(x, t):
+    return abs(x - cosc_reference(t)) / cosc_reference(t)
+
+
 angles = [1e-4, 1e-6, 1e-7, 1e-8]
-direct_error = {t: abs((1 - np.cos(t)) / t**2 - cosc_reference(t)) / cosc_reference(t) for t in angles}
-series_error = {t: abs((0.5 - t**2 / 24) - cosc_reference(t)) / cosc_reference(t) for t in angles}
+direct_error = {t: relative_error((1 - np.cos(t)) / t**2, t) for t in angles}
+series_error = {t: relative_error(0.5 - t**2 / 24, t) for t in angles}
 assert direct_error[1e-8] == 1.0  # (1 - cos t) / t^2 evaluates to 0
 assert direct_error[1e-6] > 1e-6 and direct_error[1e-7] > 1e-4
 assert all(direct_error[t] <= 2 * eps / t**2 for t in angles)
 assert all(series_error[t] <= eps for t in angles)
-print("relative error of (1 - cos t)/t^2 as written:", {t: f"{e:.1e}" for t, e in direct_error.items()})
+print("relative error of (1 - cos t)/t^2 as written:")
+print({t: f"{e:.1e}" for t, e in direct_error.items()})
 for t in [1e-3, 1e-5, 1e-7, 1e-12]:
     sinc_reference = float(mpmath.sin(mpmath.mpf(t)) / mpmath.mpf(t))
     assert abs(np.sin(t) / t - sinc_reference) <= 2 * eps * sinc_reference
@@ -1271,6 +1285,17 @@ mp_functions = {
     LOGC: lambda t: t / (2 * mpmath.sin(t)),
 }
 eps_mp = mpmath.mpf(2) ** -52
+
+
+def first_omitted_minus_eps_value(t, c_k, k, f):
+    # |c_k| t^(2k) - eps f(t): zero at the threshold tau_k
+    return c_k * t ** (2 * k) - eps_mp * f(t)
+
+
+def first_terms(poly, k):
+    return sum(poly.coeff(tau, 2 * j) * tau ** (2 * j) for j in range(k))
+
+
 thresholds = {}
 for name, poly in series.items():
     f = mp_functions[name]
@@ -1278,10 +1303,10 @@ for name, poly in series.items():
         c_k = poly.coeff(tau, 2 * k)
         c_k_mp = mpmath.mpf(sp.Abs(c_k).p) / sp.Abs(c_k).q
         start = (eps * float(poly.coeff(tau, 0)) / float(abs(c_k))) ** (1 / (2 * k))
-        gap = lambda t, c_k_mp=c_k_mp, k=k, f=f: c_k_mp * t ** (2 * k) - eps_mp * f(t)  # noqa: E731
+        gap = functools.partial(first_omitted_minus_eps_value, c_k=c_k_mp, k=k, f=f)
         tau_k = mpmath.findroot(gap, start)
         thresholds[name, k] = float(tau_k)
-        P_k = sp.lambdify(tau, sum(poly.coeff(tau, 2 * j) * tau ** (2 * j) for j in range(k)), "mpmath")
+        P_k = sp.lambdify(tau, first_terms(poly, k), "mpmath")
         t_k = sp.lambdify(tau, c_k * tau ** (2 * k), "mpmath")
         for t in mpmath.linspace(tau_k / 100, tau_k, 60):
             value, remainder, next_term = f(t), f(t) - P_k(t), t_k(t)
