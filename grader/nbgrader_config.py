@@ -1,8 +1,7 @@
 """nbgrader configuration of the course (instructors only).
 
-Read by ``grader/course.py`` (and by the ``nbgrader`` command line with
-``--config=grader/nbgrader_config.py``). The course root is the repository root, so paths
-below are relative to it. Environment variables:
+Read by ``grader/course.py`` (and by the ``nbgrader`` command line run from ``grader/``). The
+course root is the repository root, so paths below are relative to it. Environment variables:
 
 - ``SO3_GRADEBOOK_URL``: SQLAlchemy URL of the gradebook (default: SQLite file
   ``grader/gradebook.db``), e.g. ``postgresql://user@host/so3`` for PostgreSQL.
@@ -50,3 +49,9 @@ if os.environ.get("SO3_KERNEL_NAME"):
 # Feedback shows the student's code and the messages of the tests, never the hidden tests
 # (nbgrader's default feedback keeps them): strip them before the HTML is written.
 c.GenerateFeedback.preprocessors = [ClearHiddenTests, GetGrades, CSSHTMLHeaderPreprocessor]
+
+# The grading sandbox (grader/sandbox/, see its README): with SO3_SANDBOX=1 every submission runs
+# in the sandboxed kernel (no network, no view of the course folders, resource limits).
+SANDBOX_CONFIG = GRADER / "sandbox" / "nbgrader_config.py"
+if os.environ.get("SO3_SANDBOX") == "1":
+    load_subconfig(str(SANDBOX_CONFIG))  # noqa: F821 (provided by traitlets)
