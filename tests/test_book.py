@@ -294,6 +294,15 @@ def test_book_in_headless_chromium(server: str) -> None:
                 viewport={"width": 1280, "height": 900},
             )
             context.on("request", lambda r: requests.append(r.url))
+            # nothing may leave the local server: record such requests (above) and abort them
+            context.route(
+                "**/*",
+                lambda route: (
+                    route.continue_()
+                    if urlsplit(route.request.url).hostname == "127.0.0.1"
+                    else route.abort()
+                ),
+            )
             context.on(
                 "response",
                 lambda r: failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
@@ -343,8 +352,13 @@ def test_book_in_headless_chromium(server: str) -> None:
         if urlsplit(url).scheme not in ("data", "blob", "about")
         and urlsplit(url).hostname != "127.0.0.1"
     ]
-    assert not outside, f"requests left 127.0.0.1: {sorted(set(outside))[:10]}"
-    assert not failures, f"failed requests: {failures[:10]}"
+    problems.extend(f"request left 127.0.0.1: {url}" for url in sorted(set(outside)))
+    problems.extend(f"failed request: {failure}" for failure in failures)
+    mathjax = [u for u in requests if "/_static/mathjax/" in u]
+    if not any(u.split("?")[0].endswith("/tex-chtml.js") for u in mathjax):
+        problems.append("MathJax was not loaded from the book")
+    if not any(".woff" in u for u in mathjax):
+        problems.append("MathJax fonts were not loaded from the book")
     assert not problems, "\n".join(problems[:40])
 
 
