@@ -988,10 +988,10 @@ assert arccos_cos.subs(tau, sp.pi / 2) == sp.pi / 2
 
 sine_of_angle = sp.sin(angle_from_trace)
 assert sine_of_angle == sp.sqrt(1 - c**2)
-assert sine_of_angle.subs(c, sp.sqrt(1 - sigma**2)) == sigma
+assert sine_of_angle.subs(c**2, 1 - sigma**2) == sigma  # c^2 = 1 - s^2, any sign of c
 
 axis_recovered = normal_form_matrix(skew_entries) / (2 * sine_of_angle)
-axis_recovered = axis_recovered.subs({c: sp.sqrt(1 - sigma**2), s: sigma})
+axis_recovered = axis_recovered.subs(c**2, 1 - sigma**2).subs(s, sigma)
 assert sp.simplify(axis_recovered - omega) == sp.zeros(3, 1)
 """,
     ),
