@@ -359,3 +359,88 @@ def test_launcher_refuses_the_repository_as_working_directory(tmp_path: Path) ->
     assert result.returncode == 2
     assert "refusing to sandbox working directory" in result.stderr
     assert not list(tmp_path.glob("kernel-ipc-*"))
+
+
+PROBE = """import socket
+def _probe(name, action):
+    try:
+        action()
+        print("PROBE", name, "allowed")
+    except Exception as err:
+        print("PROBE", name, "blocked", type(err).__name__)
+_probe("solutions", lambda: open({solutions!r}).read())
+_probe("gradebook", lambda: open({gradebook!r}, "a").write("x"))
+_probe("release", lambda: open({release!r}, "a").write("x"))
+_probe("network", lambda: socket.create_connection(("127.0.0.1", {port}), timeout=3))
+print("PROBE init", open("/proc/1/cmdline").read().split(chr(0))[0])
+"""
+
+
+@pytest.mark.slow
+def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
+    sandbox_config: Config, tmp_path: Path
+) -> None:
+    """`course.py release` + `autograde` on a copy of the course whose nbgrader configuration
+    loads grader/sandbox/nbgrader_config.py; a hostile submission probes the machine."""
+    root = tmp_path / "course"
+    skip = shutil.ignore_patterns(
+        "__pycache__",
+        "gradebook.db*",
+        "release",
+        "submitted",
+        "autograded",
+        "feedback",
+        "solution",
+        "grades*.csv",
+    )
+    shutil.copytree(REPO / "grader", root / "grader", ignore=skip)
+    shutil.copytree(REPO / "notebooks" / "so3-exp-log", root / "notebooks" / "so3-exp-log")
+    shutil.copytree(REPO / "solutions", root / "solutions", ignore=skip)
+    config = root / "grader" / "nbgrader_config.py"
+    config.write_text(
+        config.read_text() + "\nload_subconfig(str(Path(__file__).resolve().parent / "
+        '"sandbox" / "nbgrader_config.py"))  # noqa: F821\n'
+    )
+    course = [sys.executable, str(root / "grader" / "course.py")]
+    run = {"cwd": root, "capture_output": True, "text": True, "timeout": 300}
+    released = subprocess.run([*course, "release", "so3-exp-log"], **run)
+    assert released.returncode == 0, released.stderr
+
+    notebook = root / "grader" / "release" / "so3-exp-log" / "so3_exp_log.ipynb"
+    nb = nbformat.read(notebook, as_version=4)
+    gradebook = root / "grader" / "gradebook.db"
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        targets = {
+            "solutions": str(root / "solutions" / "__init__.py"),
+            "gradebook": str(gradebook),
+            "release": str(notebook),
+            "port": server.getsockname()[1],
+        }
+        first = next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("solution"))
+        first.source = PROBE.format(**targets) + first.source
+        submitted = root / "grader" / "submitted" / "mallory" / "so3-exp-log"
+        submitted.mkdir(parents=True)
+        nbformat.write(nb, submitted / notebook.name)
+        before = (submitted / notebook.name).read_bytes()
+        gradebook_before = gradebook.read_bytes()
+
+        graded = subprocess.run([*course, "autograde", "so3-exp-log"], **run)
+    assert graded.returncode == 0, graded.stdout + graded.stderr
+    assert "mallory: graded" in graded.stdout
+
+    autograded = root / "grader" / "autograded" / "mallory" / "so3-exp-log" / notebook.name
+    text = "".join(
+        output.get("text", "")
+        for cell in nbformat.read(autograded, as_version=4).cells
+        for output in cell.get("outputs", [])
+    )
+    probes = [line.split()[1:] for line in text.splitlines() if line.startswith("PROBE")]
+    assert probes[:4] == [
+        ["solutions", "blocked", "FileNotFoundError"],
+        ["gradebook", "blocked", "PermissionError"],
+        ["release", "blocked", "FileNotFoundError"],
+        ["network", "blocked", "ConnectionRefusedError"],
+    ]
+    assert probes[4][0] == "init" and Path(probes[4][1]).name == "bwrap"
+    assert (submitted / notebook.name).read_bytes() == before
+    assert gradebook.read_bytes() != gradebook_before  # nbgrader itself recorded the grades

@@ -261,6 +261,8 @@ def build_command(
         "OMP_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
         "MALLOC_ARENA_MAX": "2",
+        # The kernel's parent is the namespace's init (pid 1): no parent polling, no banner.
+        "JPY_PARENT_PID": "1",
     }
     cmd.append("--clearenv")
     for key, value in env.items():
