@@ -70,7 +70,9 @@ def batches(draw) -> np.ndarray:
 def test_hat_is_the_cross_product(a: np.ndarray, b: np.ndarray) -> None:
     lhs = hat(a) @ b
     rhs = np.cross(a, b)
-    assert np.allclose(lhs, rhs, rtol=0, atol=4e-16 * np.abs(a).max() * np.abs(b).max() * 4)
+    # a few roundings of products |a_i b_j|; the 1e-300 floor covers underflow of tiny products
+    tol = 1.6e-15 * np.abs(a).max() * np.abs(b).max() + 1e-300
+    assert np.allclose(lhs, rhs, rtol=0, atol=tol)
 
 
 @given(vectors)
