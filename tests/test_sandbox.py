@@ -325,6 +325,20 @@ def test_cpu_limit_ends_an_infinite_loop(
     assert not Path(f"/proc/{pid}").exists()
 
 
+def test_cell_timeout_interrupts_and_the_kernel_goes_on(
+    sandbox_config: Config, tmp_path: Path
+) -> None:
+    """nbgrader's per-cell timeout interrupts the kernel (as a message, the kernel being in its
+    own session); the next cell still runs."""
+    session = Kernel(sandbox_config, tmp_path, timeout=3)
+    session.client.interrupt_on_timeout = True
+    with session.client.setup_kernel():
+        out, error = session.run("import time\ntime.sleep(60)")
+        assert error == "KeyboardInterrupt"
+        out, error = session.run("print('still running')")
+        assert (out, error) == ("still running\n", None)
+
+
 def _write_connection(path: Path, transport: str, ip: str) -> None:
     info = {"transport": transport, "ip": ip, "key": "", "signature_scheme": "hmac-sha256"}
     info.update({name: 1 for name in ("shell_port", "iopub_port", "stdin_port")})
