@@ -288,13 +288,21 @@ def test_log_exactly_pi_sign_convention() -> None:
 
 
 def test_log_axis_angle_matches_reference() -> None:
-    for name, _tau, R in LOG_MATRICES[::7]:
+    for name, _, R in LOG_MATRICES[::3]:
         omega, t = log_so3_axis_angle(R)
+        ref, at_pi = mp_log_reference(R)
+        tau_ref = float(mpmath.sqrt(sum(x**2 for x in ref)))
         assert 0.0 <= t <= math.pi
-        w = log_so3(R)
+        bound = 2e-15 * max(1.0, tau_ref) if tau_ref >= 1e-6 else 1e-15 * tau_ref
+        assert abs(t - tau_ref) <= bound, f"angle error {abs(t - tau_ref):.3g} for {name}"
         assert abs(np.linalg.norm(omega) - 1.0) <= 4e-16
-        if t > 0:
-            assert np.linalg.norm(omega * t - w) <= 4e-15 * max(t, 1e-300 / 4e-15), name
+        if tau_ref > 0:
+            omega_ref = [x / tau_ref for x in ref]
+            err = mp_dist(omega, omega_ref)
+            if at_pi:
+                err = min(err, mp_dist(-omega, omega_ref))
+            assert err <= 2e-15, f"axis error {err:.3g} for {name}"
+        assert np.linalg.norm(omega * t - log_so3(R)) <= 1e-15 * t, name
     omega, t = log_so3_axis_angle(np.eye(3))
     assert np.array_equal(omega, [0.0, 0.0, 1.0]) and t == 0.0
     # tiny angles keep full relative precision in both omega and tau (no underflow in the norm)
