@@ -319,7 +319,8 @@ def test_log_axis_angle_matches_reference() -> None:
 @pytest.mark.parametrize("noise", [1e-12, 1e-10, 1e-8])
 def test_log_of_noisy_rotation_is_log_of_nearest_rotation(noise: float) -> None:
     rng = np.random.default_rng(7)
-    picks = [(n, t) for n, t in LOG_CASES if t in (0.0, 1e-8, 1e-4, 1.0, 3.0, math.pi - 1e-8)]
+    keep = (0.0, 1e-8, 1e-4, 1.0, math.pi / 2, 2.0, 3.0, math.pi - 1e-8)
+    picks = [(n, t) for n, t in LOG_CASES if t in keep]
     picks += [(n, math.pi) for n in ("x", "generic 1")]
     worst = 0.0
     for name, tau in picks:
