@@ -8,6 +8,8 @@ from the code under test. Batches must give the same bits as one call per elemen
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 from hypothesis import given, settings
@@ -15,7 +17,11 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from solutions import (
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # also under a bare `pytest`, not only `python -m pytest`
+    sys.path.insert(0, str(ROOT))
+
+from solutions import (  # noqa: E402
     exp_so3,
     exp_so3_axis_angle,
     hat,
