@@ -904,8 +904,9 @@ $(\operatorname{Tr} R - 1)/2 \in [-1, 1]$ is always in the domain of $\arccos$.
 lam = sp.Symbol("lambda")
 tau = sp.Symbol("tau", real=True)
 char_poly = normal_form((lam * I3 - R).det())
-assert sp.expand(char_poly - (lam - 1) * (lam**2 - 2 * c * lam + 1)) == 0
-display(sp.factor(char_poly))
+factored = (lam - 1) * (lam**2 - 2 * c * lam + 1)
+assert sp.expand(char_poly - factored) == 0
+display(sp.Eq(sp.Symbol(r"\det(\lambda I - R)"), factored))
 
 quadratic = lam**2 - 2 * sp.cos(tau) * lam + 1
 roots_product = (lam - sp.exp(sp.I * tau)) * (lam - sp.exp(-sp.I * tau))
