@@ -192,7 +192,7 @@ def test_exp_matches_mpmath_and_scipy_on_edge_cases(record_property) -> None:
         key = _regime(tau)
         worst[key] = max(worst.get(key, 0.0), err)
         assert err <= 2e-15, f"exp error {err:.3g} on axis {name}, angle {tau!r}"
-        ortho = np.abs(R[i].T @ R[i] - np.eye(3)).max()
+        ortho = np.linalg.norm(R[i].T @ R[i] - np.eye(3))  # Frobenius
         assert ortho <= 4e-15, f"R^T R - I = {ortho:.3g} on axis {name}, angle {tau!r}"
         assert abs(np.linalg.det(R[i]) - 1.0) <= 4e-15
         # second oracle: SciPy agrees to its own accuracy (both are within 2e-15 of mpmath)
@@ -206,7 +206,7 @@ def test_exp_beyond_two_pi_and_huge_norms_is_a_rotation() -> None:
     R = exp_so3(ws)
     assert np.isfinite(R).all()
     for Ri in R:
-        assert np.abs(Ri.T @ Ri - np.eye(3)).max() <= 4e-15
+        assert np.linalg.norm(Ri.T @ Ri - np.eye(3)) <= 4e-15
         assert abs(np.linalg.det(Ri) - 1.0) <= 4e-15
     # 7 about z is 7 - 2 pi about z
     assert np.linalg.norm(R[0] - exp_so3([0.0, 0.0, 7.0 - 2 * math.pi])) <= 4e-15

@@ -110,7 +110,7 @@ def test_vee_accepts_skew_sums(a: np.ndarray, b: np.ndarray) -> None:
 @given(arrays(np.float64, 3, elements=st.floats(-20, 20)))
 def test_exp_is_a_rotation(w: np.ndarray) -> None:
     R = exp_so3(w)
-    assert np.abs(R.T @ R - np.eye(3)).max() <= 4e-15
+    assert np.linalg.norm(R.T @ R - np.eye(3)) <= 4e-15  # Frobenius
     assert abs(np.linalg.det(R) - 1.0) <= 4e-15
     assert np.allclose(R @ w, w, rtol=0, atol=4e-15 * max(1.0, np.abs(w).max()))  # axis fixed
 
