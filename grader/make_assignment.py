@@ -66,6 +66,7 @@ import warnings
 import zlib
 
 import numpy as np
+import sympy as sp  # noqa: F401 (for part 4)
 
 CALL_TIME_LIMIT = 2.0  # seconds per call of one of your functions
 
@@ -97,24 +98,34 @@ def _show(x):
     return f"np.array({text})"
 
 
-def _call(func, x, shape):
-    """Return (value, problem): func(x) as a float array of the given shape, or what went wrong."""
+def _guarded(func, arg, seconds):
+    """Return (value, problem): func(arg) under a time limit, warnings and stderr captured."""
     previous = signal.signal(signal.SIGALRM, _raise_timeout)
     try:
         with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("always")
-            signal.setitimer(signal.ITIMER_REAL, CALL_TIME_LIMIT)
+            signal.setitimer(signal.ITIMER_REAL, seconds)
             try:
-                value = func(np.array(x, dtype=float))
-                value = np.asarray(value, dtype=float)
+                return func(arg), None
             finally:
                 signal.setitimer(signal.ITIMER_REAL, 0)
     except _CallTimeout:
-        return None, f"did not return within {CALL_TIME_LIMIT:g} s (an endless loop?)"
+        return None, f"did not return within {seconds:g} s (an endless loop?)"
     except Exception as error:  # the student's exception is the finding, not a crash
         return None, f"raised {type(error).__name__}: {error}"
     finally:
         signal.signal(signal.SIGALRM, previous)
+
+
+def _call(func, x, shape):
+    """Return (value, problem): func(x) as a float array of the given shape, or what went wrong."""
+
+    def as_array(arg):
+        return np.asarray(func(arg), dtype=float)
+
+    value, problem = _guarded(as_array, np.array(x, dtype=float), CALL_TIME_LIMIT)
+    if problem is not None:
+        return None, problem
     if value.shape != tuple(shape):
         return None, f"returned an array of shape {value.shape} (expected {tuple(shape)})"
     if not np.all(np.isfinite(value)):
@@ -154,6 +165,22 @@ def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=N
             f"({len(failures)} of {len(inputs)} inputs fail). {hint}"
         )
     print(f"{name}: {regime}: all {len(inputs)} inputs pass.")
+
+
+def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
+    """func(argument) must be the expected True or False for each (label, argument, expected)."""
+    wrong = []
+    for label, argument, expected in cases:
+        value, problem = _guarded(func, argument, seconds)
+        if problem is None and value is not expected:
+            problem = f"returned {value!r} (expected {expected})"
+        if problem is not None:
+            wrong.append(f"for {label} the function {problem}")
+            if "did not return" in problem:
+                break
+    if wrong:
+        raise CheckError(f"{name}: {regime}: {'; '.join(wrong)}. {hint}")
+    print(f"{name}: {regime}: all {len(cases)} verdicts right.")
 '''
 
 SOLUTION_HAT = '''\
@@ -261,6 +288,102 @@ def round_trip(v):
 
 check("log_so3", "log_so3(exp_so3(w)) == w", round_trip, [w], [w], atol=1e-14)
 """
+
+SOLUTION_LEMMA = '''\
+def hat_sym(a):
+    """[a]x for a SymPy column vector a (shape 3x1), as a SymPy 3x3 Matrix."""
+    ### BEGIN SOLUTION
+    return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    ### END SOLUTION
+
+
+def verify_lemma(hat_fn):
+    """True if M = hat_fn(a) obeys M^2 = a a^T - |a|^2 I and M^3 = -|a|^2 M for a symbolic a."""
+    ### BEGIN SOLUTION
+    a = sp.Matrix(sp.symbols("a1:4", real=True))
+    M = sp.Matrix(hat_fn(a))
+    norm_sq = (a.T * a)[0, 0]
+    square = (M**2 - (a * a.T - norm_sq * sp.eye(3))).applyfunc(sp.expand)
+    cube = (M**3 + norm_sq * M).applyfunc(sp.expand)
+    return bool(square.is_zero_matrix and cube.is_zero_matrix)
+    ### END SOLUTION
+'''
+
+VISIBLE_LEMMA = """\
+# Visible tests of verify_lemma (0 points: the graded test is hidden).
+def zero_map(a):
+    return sp.zeros(3, 3)
+
+
+check_verdicts(
+    "verify_lemma",
+    "on your hat_sym and on the zero map",
+    verify_lemma,
+    [("your hat_sym", hat_sym, True), ("the zero map", zero_map, False)],
+    hint="hat_sym must be the SymPy form of hat; verify_lemma must expand both differences.",
+)
+"""
+
+LEMMA_HIDDEN = """\
+# Graded (hidden during the exercise): verify_lemma on right and wrong hat maps (2 points).
+### BEGIN HIDDEN TESTS
+def _right(a):
+    return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def _minus(a):  # the transpose of the hat map obeys the Lemma too
+    return -_right(a)
+
+
+def _doubled(a):
+    return 2 * _right(a)
+
+
+def _permuted(a):  # skew-symmetric, but the hat of another vector
+    return sp.Matrix([[0, -a[1], a[2]], [a[1], 0, -a[0]], [-a[2], a[0], 0]])
+
+
+def _one_sign_wrong(a):  # not skew-symmetric
+    return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [a[1], a[0], 0]])
+
+
+def _diagonal(a):
+    return sp.diag(a[0], a[1], a[2])
+
+
+check_verdicts(
+    "verify_lemma",
+    "on right and wrong hat maps",
+    verify_lemma,
+    [
+        ("the hat map", _right, True),
+        ("minus the hat map", _minus, True),
+        ("twice the hat map", _doubled, False),
+        ("a hat map with permuted entries", _permuted, False),
+        ("a map with one sign wrong", _one_sign_wrong, False),
+        ("diag(a)", _diagonal, False),
+    ],
+    hint=HINT,
+)
+### END HIDDEN TESTS"""
+
+
+@dataclass
+class LemmaTest:
+    """The graded cell of the SymPy part (no expected values: verdicts on hat maps)."""
+
+    grade_id: str = "verify_lemma_verdicts"
+    function: str = "verify_lemma"
+    points: int = 2
+
+    def source(self) -> str:
+        hint = (
+            "Both identities must hold for a symbolic a: expand (or simplify) each difference "
+            f"and test that every entry is zero; see the course book, chapter {BOOK_SO3}, "
+            "the Lemma."
+        )
+        return LEMMA_HIDDEN.replace("HINT", repr(hint))
+
 
 # --------------------------------------------------------------------------------------------
 # Hidden tests: inputs, expected values from the reference, tolerances and hints
@@ -602,7 +725,8 @@ def code(cell_id: str, text: str, **meta: object) -> nbformat.NotebookNode:
 INTRO = """\
 # Exercise: the exponential and the logarithm of SO(3)
 
-You write four functions in plain NumPy, each taking a single input:
+You write four functions in plain NumPy, each taking a single input, and (part 4) a SymPy
+check of the Lemma:
 
 | function | input | output | book chapter |
 | --- | --- | --- | --- |
@@ -610,6 +734,7 @@ You write four functions in plain NumPy, each taking a single input:
 | `vee(W)` | skew-symmetric matrix, shape (3, 3) | vector w with hat(w) = W | {so3} |
 | `exp_so3(w)` | rotation vector w = omega tau, any length | rotation matrix (3, 3) | {rod} |
 | `log_so3(R)` | rotation matrix, shape (3, 3) | rotation vector, angle tau in [0, pi] | {log} |
+| `verify_lemma(hat_fn)` | a SymPy hat map | True if the Lemma holds for it | {so3} |
 
 **Points: {total} in total** ({per_function}). Each function is graded on its own, on several
 kinds of input (generic, tiny angles, angles near and at pi, long rotation vectors, matrices
@@ -655,6 +780,18 @@ is lost to rounding) and exactly pi (sin tau = 0; either sign of the axis is acc
 matrices whose trace lies slightly outside [-1, 3] by rounding. Handle each.
 """
 
+PART_LEMMA = """\
+## 4. The Lemma, with SymPy
+
+The chapter {so3} states the Lemma: for every a in R^3, [a]x^2 = a a^T - |a|^2 I and
+[a]x^3 = -|a|^2 [a]x. Write `hat_sym(a)`, the hat map for a SymPy column vector `a` (a 3x1
+`sp.Matrix`), and `verify_lemma(hat_fn)`, which takes any function like `hat_sym` and returns
+`True` if both identities hold for a symbolic vector (symbols a1, a2, a3) and `False` otherwise
+(SymPy is imported as `sp` in the first code cell):
+expand or simplify each difference and check that it is the zero matrix. The hidden test gives
+`verify_lemma` right and wrong maps.
+"""
+
 OUTRO = """\
 ## Before you submit
 
@@ -663,7 +800,7 @@ OUTRO = """\
 """
 
 
-def build_notebook(tests: list[HiddenTest]) -> nbformat.NotebookNode:
+def build_notebook(tests: list[HiddenTest | LemmaTest]) -> nbformat.NotebookNode:
     """The source notebook: instructions, answer cells, visible and hidden test cells."""
     total = sum(test.points for test in tests)
     per_function = {}
@@ -701,6 +838,10 @@ def build_notebook(tests: list[HiddenTest]) -> nbformat.NotebookNode:
         code("log_so3_answer", SOLUTION_LOG, solution=True),
         code("log_so3_visible", VISIBLE_LOG, grade=True, locked=True, points=0),
         *graded("log_so3"),
+        markdown("part_lemma", PART_LEMMA.format(**books)),
+        code("verify_lemma_answer", SOLUTION_LEMMA, solution=True),
+        code("verify_lemma_visible", VISIBLE_LEMMA, grade=True, locked=True, points=0),
+        *graded("verify_lemma"),
         markdown("outro", OUTRO),
     ]
     nb = nbformat.v4.new_notebook(cells=cells)
@@ -716,10 +857,12 @@ def build_notebook(tests: list[HiddenTest]) -> nbformat.NotebookNode:
     return nb
 
 
-SOLUTIONS = (SOLUTION_HAT, SOLUTION_VEE, SOLUTION_EXP, SOLUTION_LOG)
+SOLUTIONS = (SOLUTION_HAT, SOLUTION_VEE, SOLUTION_EXP, SOLUTION_LOG, SOLUTION_LEMMA)
 
 
-def failed_checks(tests: list[HiddenTest], solutions: Sequence[str] = SOLUTIONS) -> list[str]:
+def failed_checks(
+    tests: list[HiddenTest | LemmaTest], solutions: Sequence[str] = SOLUTIONS
+) -> list[str]:
     """Messages of the hidden tests that the given answer code fails (run here, no kernel)."""
     namespace: dict = {}
     exec(HELPERS, namespace)  # noqa: S102 (this script's own cell texts)
@@ -745,7 +888,7 @@ def generate() -> nbformat.NotebookNode:
         sys.path.insert(0, str(ROOT))
     from solutions import exp_so3, hat, log_so3, vee
 
-    tests = hidden_tests(hat, vee, exp_so3, log_so3)
+    tests = [*hidden_tests(hat, vee, exp_so3, log_so3), LemmaTest()]
     failures = failed_checks(tests)
     if failures:
         raise RuntimeError(

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
-FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3")
+FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
 
 pytestmark = pytest.mark.slow
 
@@ -59,6 +59,14 @@ LOG_ENDLESS = """\
 def log_so3(R):
     while True:
         pass
+"""
+LEMMA_ALWAYS_TRUE = """\
+def hat_sym(a):
+    return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def verify_lemma(hat_fn):
+    return True
 """
 # Right answers that warn and print to stderr: no cell may lose points for that.
 EXP_NOISY = """\
@@ -147,6 +155,7 @@ def course(tmp_path_factory) -> dict:
     submit("exp_zero_division", {"exp_so3_answer": EXP_ZERO_DIVISION})
     submit("vee_wrong_entries", {"vee_answer": VEE_WRONG_ENTRIES})
     submit("endless_log", {"log_so3_answer": LOG_ENDLESS})
+    submit("lemma_always_true", {"verify_lemma_answer": LEMMA_ALWAYS_TRUE})
     submit(
         "noisy_but_right", {"exp_so3_answer": EXP_NOISY, "log_so3_answer": noisy_log(log_answer)}
     )
@@ -224,7 +233,7 @@ def test_textbook_log_fails_near_pi_and_keeps_the_other_functions(course) -> Non
         course,
         "textbook_log",
         lose=["log_so3_near_pi", "log_so3_at_pi", "log_so3_rounding", "log_so3_tiny"],
-        keep=["hat", "vee", "exp_so3"],
+        keep=["hat", "vee", "exp_so3", "verify_lemma"],
     )
     assert float(course["scores"][("textbook_log", "log_so3_generic")]) > 0
 
@@ -234,7 +243,7 @@ def test_exp_assuming_a_unit_axis_loses_exp_only(course) -> None:
         course,
         "exp_unit_axis",
         lose=["exp_so3_generic", "exp_so3_large", "exp_so3_near_pi"],
-        keep=["hat", "vee", "log_so3"],
+        keep=["hat", "vee", "log_so3", "verify_lemma"],
     )
 
 
@@ -243,7 +252,7 @@ def test_transposed_hat_loses_hat_and_exp_that_uses_it(course) -> None:
         course,
         "hat_transposed",
         lose=["hat_generic", "hat_special", "exp_so3_generic"],
-        keep=["vee", "log_so3"],
+        keep=["vee", "log_so3", "verify_lemma"],
     )
 
 
@@ -252,13 +261,16 @@ def test_log_in_degrees_loses_log_only(course) -> None:
         course,
         "log_degrees",
         lose=["log_so3_generic", "log_so3_near_pi", "log_so3_at_pi"],
-        keep=["hat", "vee", "exp_so3"],
+        keep=["hat", "vee", "exp_so3", "verify_lemma"],
     )
 
 
 def test_exp_dividing_by_zero_loses_the_tiny_angles_only(course) -> None:
     assert_points(
-        course, "exp_zero_division", lose=["exp_so3_tiny"], keep=["hat", "vee", "log_so3"]
+        course,
+        "exp_zero_division",
+        lose=["exp_so3_tiny"],
+        keep=["hat", "vee", "log_so3", "verify_lemma"],
     )
     for grade_id in ("exp_so3_generic", "exp_so3_large", "exp_so3_near_pi"):
         score = float(course["scores"][("exp_zero_division", grade_id)])
@@ -271,13 +283,25 @@ def test_vee_reading_wrong_entries_loses_vee(course) -> None:
         course,
         "vee_wrong_entries",
         lose=["vee_generic", "vee_rounding"],
-        keep=["hat", "exp_so3"],
+        keep=["hat", "exp_so3", "verify_lemma"],
+    )
+
+
+def test_lemma_check_that_always_says_true_loses_the_lemma_only(course) -> None:
+    assert_points(
+        course,
+        "lemma_always_true",
+        lose=["verify_lemma_verdicts"],
+        keep=["hat", "vee", "exp_so3", "log_so3"],
     )
 
 
 def test_endless_loop_costs_only_the_cells_calling_that_function(course) -> None:
     assert_points(
-        course, "endless_log", lose=graded_ids(course, "log_so3"), keep=["hat", "vee", "exp_so3"]
+        course,
+        "endless_log",
+        lose=graded_ids(course, "log_so3"),
+        keep=["hat", "vee", "exp_so3", "verify_lemma"],
     )
 
 
@@ -341,7 +365,7 @@ def test_student_version_holds_no_solution_hidden_test_or_expected_value(course)
     leaked = [s for s in hidden_material(course) if s in text]
     assert not leaked, f"the student version shows: {leaked[:3]}"
     answers = [c for c in nb.cells if c.metadata.get("nbgrader", {}).get("solution")]
-    assert len(answers) == 4 and all("raise NotImplementedError()" in c.source for c in answers)
+    assert len(answers) == 5 and all("raise NotImplementedError()" in c.source for c in answers)
 
 
 def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course) -> None:

@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT / "grader"))
 import make_assignment as ma  # noqa: E402
 
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3")
+GRADED = (*FUNCTIONS, "verify_lemma")
 BLOB = re.compile(r'unpack\("([A-Za-z0-9+/=]+)"\)')
 
 
@@ -65,7 +66,7 @@ def test_grade_cells_are_per_function_with_points_and_total_stated(source) -> No
     for cell in hidden_cells(source):
         meta = cell.metadata.nbgrader
         assert meta["locked"] and meta["points"] > 0, meta["grade_id"]
-        assert meta["grade_id"].startswith(FUNCTIONS), meta["grade_id"]
+        assert meta["grade_id"].startswith(tuple(f"{f}_" for f in GRADED)), meta["grade_id"]
         total += meta["points"]
     for name in FUNCTIONS:
         graded = [
@@ -75,11 +76,11 @@ def test_grade_cells_are_per_function_with_points_and_total_stated(source) -> No
         ]
         assert len(graded) >= 2, f"{name} has fewer than two graded regimes"
     visible = [c for c in cells if "### BEGIN HIDDEN TESTS" not in c.source]
-    assert {c.metadata.nbgrader.grade_id for c in visible} == {f"{f}_visible" for f in FUNCTIONS}
+    assert {c.metadata.nbgrader.grade_id for c in visible} == {f"{f}_visible" for f in GRADED}
     assert all(c.metadata.nbgrader.points == 0 for c in visible)
     assert f"Points: {total} in total" in source.cells[0].source
     solutions = [c for c in source.cells if c.metadata.get("nbgrader", {}).get("solution")]
-    assert [c.metadata.nbgrader.grade_id for c in solutions] == [f"{f}_answer" for f in FUNCTIONS]
+    assert [c.metadata.nbgrader.grade_id for c in solutions] == [f"{f}_answer" for f in GRADED]
     for cell in solutions:
         assert "### BEGIN SOLUTION" in cell.source and "### END SOLUTION" in cell.source
     assert all(not c.get("outputs") for c in source.cells if c.cell_type == "code")
@@ -100,7 +101,11 @@ def test_regimes_named_in_the_brief_are_graded(source) -> None:
         "log_so3_rounding",
     ]:
         assert needed in ids
-    inputs = {c.metadata.nbgrader.grade_id: decoded(c)[0] for c in hidden_cells(source)}
+    inputs = {
+        c.metadata.nbgrader.grade_id: decoded(c)[0]
+        for c in hidden_cells(source)
+        if BLOB.search(c.source)
+    }
     norms = np.linalg.norm(inputs["exp_so3_tiny"], axis=1)
     assert 0.0 in norms and np.any(np.isclose(norms, 1e-300, rtol=1e-12))
     assert np.any(np.isclose(norms, 1e-12, rtol=1e-12))
@@ -113,6 +118,8 @@ def test_regimes_named_in_the_brief_are_graded(source) -> None:
 def test_expected_values_agree_with_independent_oracles(source) -> None:
     for cell in hidden_cells(source):
         grade_id = cell.metadata.nbgrader.grade_id
+        if grade_id.startswith("verify_lemma"):
+            continue  # verdicts on hat maps, no embedded values
         inputs, expected, either = decoded(cell)
         for i, (x, e) in enumerate(zip(inputs, expected, strict=True)):
             if grade_id.startswith("hat"):
@@ -149,7 +156,18 @@ def helpers() -> dict:
 def test_source_solution_passes_every_hidden_test() -> None:
     from solutions import exp_so3, hat, log_so3, vee
 
-    assert ma.failed_checks(ma.hidden_tests(hat, vee, exp_so3, log_so3)) == []
+    tests = [*ma.hidden_tests(hat, vee, exp_so3, log_so3), ma.LemmaTest()]
+    assert ma.failed_checks(tests) == []
+
+
+def test_a_verify_lemma_that_always_says_true_fails() -> None:
+    always = ma.SOLUTION_LEMMA.replace(
+        "return bool(square.is_zero_matrix and cube.is_zero_matrix)", "return True"
+    )
+    assert always != ma.SOLUTION_LEMMA
+    failures = ma.failed_checks([ma.LemmaTest()], (always,))
+    assert len(failures) == 1
+    assert "for twice the hat map the function returned True (expected False)" in failures[0]
 
 
 def test_a_sign_flipped_log_fails_only_where_the_sign_is_determined() -> None:
