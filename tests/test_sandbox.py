@@ -67,7 +67,9 @@ class Kernel:
         cell = nbformat.v4.new_code_cell(code)
         self.nb.cells.append(cell)
         self.client.execute_cell(cell, len(self.nb.cells) - 1)
-        stdout = "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
+        stdout = "".join(
+            o.text for o in cell.outputs if o.output_type == "stream" and o.name == "stdout"
+        )
         errors = [o.ename for o in cell.outputs if o.output_type == "error"]
         return stdout, errors[0] if errors else None
 
@@ -242,6 +244,18 @@ def test_writes_only_in_scratch_copy(kernel: Kernel, workdir: Path) -> None:
         out, error = kernel.run(f"open({str(target)!r}, 'w').write('x')")
         assert error in {"FileNotFoundError", "PermissionError", "OSError"}, target
         assert not target.exists()
+
+
+def test_no_new_user_namespaces(kernel: Kernel) -> None:
+    unshare = shutil.which("unshare")
+    assert unshare is not None
+    on_host = subprocess.run([unshare, "--user", "true"], timeout=60)
+    assert on_host.returncode == 0  # the host permits user namespaces ...
+    out, error = kernel.run(
+        f"import subprocess\nprint(subprocess.run([{unshare!r}, '--user', 'true']).returncode)"
+    )
+    assert error is None
+    assert int(out) != 0  # ... the kernel may not make one (no way to gain capabilities)
 
 
 def test_memory_bomb_raises_memory_error(sandbox_config: Config, tmp_path: Path) -> None:

@@ -5,7 +5,8 @@ Called by jupyter_client through the kernel spec ``kernels/grader-sandbox/kernel
 directory (the student's submission folder) as the current directory. The kernel then runs as
 
     bwrap <namespaces, read-only /usr + Python, private /tmp, scratch copy, ipc dir>
-      [setpriv <unprivileged uid>] prlimit <limits> python -m ipykernel_launcher -f <conn>
+      [setpriv <unprivileged uid> bwrap --unshare-user --disable-userns]   # as root only
+      prlimit <limits> python -m ipykernel_launcher -f <conn>
 
 What the kernel gets (see README.md for what this does and does not guarantee):
 
@@ -269,8 +270,13 @@ def build_command(
         cmd += ["--setenv", key, value]
     cmd.append("--")
     if uid is not None:
+        # Root: bwrap ran privileged (it can read a Python under /root). Drop to the kernel's
+        # own uid, then a second, unprivileged bwrap puts it in a user namespace in which no
+        # further user namespaces can be made; its view of the files stays the same.
         cmd += [_tool("setpriv"), f"--reuid={uid}", f"--regid={uid}", "--clear-groups"]
         cmd += ["--inh-caps=-all", "--bounding-set=-all", "--no-new-privs", "--"]
+        cmd += [bwrap, "--unshare-user", "--disable-userns", "--die-with-parent"]
+        cmd += ["--dev-bind", "/", "/", "--chdir", str(workdir), "--"]
     cmd += [
         _tool("prlimit"),
         f"--cpu={limits['cpu']}",
