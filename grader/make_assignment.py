@@ -240,6 +240,8 @@ VISIBLE_HAT = """\
 # Visible tests of hat (0 points: the graded tests are hidden). They use only worked examples.
 a, b = np.array([0.3, -1.2, 2.0]), np.array([1.5, 0.4, -0.7])
 check("hat", "on w = (1, 2, 3)", hat, [[1, 2, 3]], [[[0, -3, 2], [3, 0, -1], [-2, 1, 0]]], atol=0)
+
+
 def hat_times_b(w):
     return hat(w) @ b
 
@@ -726,70 +728,87 @@ INTRO = """\
 # Exercise: the exponential and the logarithm of SO(3)
 
 You write four functions in plain NumPy, each taking a single input, and (part 4) a SymPy
-check of the Lemma:
+check of the Lemma. Notation as in the book: a rotation vector $w = \\omega\\tau$ (unit axis
+$\\omega$, angle $\\tau = \\lVert w\\rVert$), $W = [\\omega]_\\times$.
 
 | function | input | output | book chapter |
 | --- | --- | --- | --- |
-| `hat(w)` | vector, shape (3,) | skew-symmetric matrix [w]x, shape (3, 3) | {so3} |
-| `vee(W)` | skew-symmetric matrix, shape (3, 3) | vector w with hat(w) = W | {so3} |
-| `exp_so3(w)` | rotation vector w = omega tau, any length | rotation matrix (3, 3) | {rod} |
-| `log_so3(R)` | rotation matrix, shape (3, 3) | rotation vector, angle tau in [0, pi] | {log} |
-| `verify_lemma(hat_fn)` | a SymPy hat map | True if the Lemma holds for it | {so3} |
+| `hat(w)` | vector, shape (3,) | skew-symmetric $[w]_\\times$, shape (3, 3) | {so3} |
+| `vee(W)` | skew-symmetric matrix, shape (3, 3) | the vector $w$ with `hat(w) == W` | {so3} |
+| `exp_so3(w)` | rotation vector, any length | rotation matrix, shape (3, 3) | {rod} |
+| `log_so3(R)` | rotation matrix, shape (3, 3) | rotation vector, angle in $[0, \\pi]$ | {log} |
+| `verify_lemma(hat_fn)` | a SymPy hat map | `True` if the Lemma holds for it | {so3} |
 
-**Points: {total} in total** ({per_function}). Each function is graded on its own, on several
-kinds of input (generic, tiny angles, angles near and at pi, long rotation vectors, matrices
-with rounding noise); the graded tests are hidden. The visible test cells after each function
-check worked examples only (0 points): passing them is necessary, not sufficient.
+**Points: {total} in total** ({per_function}).
 
-Rules: write your code between the lines of each answer cell (replace `raise
-NotImplementedError()`), use NumPy only (no SciPy, no `solutions` module), do not rename the
-functions, and do not edit the read-only cells. A function that does not return within a few
-seconds, returns NaN or raises an exception fails the test that called it. Warnings do not
-cost points by themselves.
+Each function is graded on its own, on several kinds of input (generic, tiny angles, angles
+near and at $\\pi$, long rotation vectors, matrices with rounding noise); the graded tests are
+hidden. The visible test cells after each function check worked examples only (0 points):
+passing them is necessary, not sufficient.
+
+Rules: write your code in the answer cells (replace `raise NotImplementedError()`), use NumPy
+only (SymPy in part 4; no SciPy, no `solutions` module), do not rename the functions, and do
+not edit the read-only cells. A function that does not return within a few seconds, returns
+NaN or raises an exception fails the test that called it. Warnings alone cost nothing.
 
 Before you submit, restart the kernel and run all cells, then run `nbgrader validate
-so3_exp_log.ipynb` in a terminal (see the notebooks README).
+so3_exp_log.ipynb` in a terminal (see the last cell).
 """
 
 PART_HAT = """\
 ## 1. The hat map and its inverse
 
-Read the chapter {so3} of the course book: the section "The hat map" defines [w]x by
-[w]x b = w x b for every b. Write `hat(w)` and its inverse `vee(W)`, which reads the three
-independent entries of a skew-symmetric matrix back into a vector (for an input that is
-skew-symmetric only up to rounding, averaging the pairs of entries is a good choice).
+Read the chapter {so3} of the course book: its section "The hat map" defines $[w]_\\times$ by
+$[w]_\\times b = w \\times b$ for every $b$. Write `hat(w)` and its inverse `vee(W)`, which reads
+the three independent entries of a skew-symmetric matrix back into a vector (for an input that
+is skew-symmetric only up to rounding, averaging each pair of entries is a good choice).
 """
 
 PART_EXP = """\
 ## 2. The exponential: Rodrigues' formula
 
-Read the chapter {rod}, including the section "A non-unit axis". For a rotation vector
-w = omega tau with angle tau = |w| and unit axis omega,
-exp([w]x) = I + sin(tau) W + (1 - cos tau) W^2 with W = [omega]x.
-Your `exp_so3(w)` must work for every w: w = 0, tiny angles (1e-300 and up), angles near and
-beyond pi, and long vectors (|w| = 1e4). Watch the divisions by tau.
+Read the chapter {rod}, including its section "A non-unit axis". For $w = \\omega\\tau$,
+
+$$
+\\exp([w]_\\times) = I + \\sin\\tau\\, W + (1 - \\cos\\tau)\\, W^2, \\qquad W = [\\omega]_\\times.
+$$
+
+Your `exp_so3(w)` must work for every $w$: $w = 0$, tiny angles (from $10^{{-300}}$ up),
+angles near and beyond $\\pi$, and long vectors ($\\lVert w\\rVert = 10^4$). Watch the divisions
+by $\\tau$.
 """
 
 PART_LOG = """\
 ## 3. The logarithm
 
-Read the chapter {log}. `log_so3(R)` returns the rotation vector tau omega with tau in
-[0, pi]. The textbook formula, tau = arccos((tr R - 1)/2) and [omega]x = (R - R^T)/(2 sin tau),
-fails in three places that the hidden tests visit: tiny angles (0/0), angles near pi (the axis
-is lost to rounding) and exactly pi (sin tau = 0; either sign of the axis is accepted there), and
-matrices whose trace lies slightly outside [-1, 3] by rounding. Handle each.
+Read the chapter {log}. `log_so3(R)` returns the rotation vector $\\tau\\omega$ with
+$\\tau \\in [0, \\pi]$. The textbook formula
+
+$$
+\\tau = \\arccos\\frac{{\\operatorname{{tr}} R - 1}}{{2}}, \\qquad
+[\\omega]_\\times = \\frac{{R - R^\\top}}{{2\\sin\\tau}}
+$$
+
+fails in four places that the hidden tests visit: tiny angles ($0/0$), angles near $\\pi$ (the
+axis is lost to rounding), exactly $\\pi$ ($\\sin\\tau = 0$; either sign of the axis is accepted
+there), and matrices whose trace lies slightly outside $[-1, 3]$ by rounding. Handle each.
 """
 
 PART_LEMMA = """\
 ## 4. The Lemma, with SymPy
 
-The chapter {so3} states the Lemma: for every a in R^3, [a]x^2 = a a^T - |a|^2 I and
-[a]x^3 = -|a|^2 [a]x. Write `hat_sym(a)`, the hat map for a SymPy column vector `a` (a 3x1
-`sp.Matrix`), and `verify_lemma(hat_fn)`, which takes any function like `hat_sym` and returns
-`True` if both identities hold for a symbolic vector (symbols a1, a2, a3) and `False` otherwise
-(SymPy is imported as `sp` in the first code cell):
-expand or simplify each difference and check that it is the zero matrix. The hidden test gives
-`verify_lemma` right and wrong maps.
+The chapter {so3} states the Lemma: for every $a \\in \\mathbb{{R}}^3$,
+
+$$
+[a]_\\times^2 = a a^\\top - \\lVert a\\rVert^2 I, \\qquad
+[a]_\\times^3 = -\\lVert a\\rVert^2 [a]_\\times.
+$$
+
+Write `hat_sym(a)`, the hat map for a SymPy column vector `a` (a 3×1 `sp.Matrix`), and
+`verify_lemma(hat_fn)`, which takes any function like `hat_sym` and returns `True` if both
+identities hold for a symbolic vector (symbols `a1, a2, a3`) and `False` otherwise: expand or
+simplify each difference and check that it is the zero matrix. SymPy is imported as `sp` in the
+first code cell. The hidden test gives `verify_lemma` right and wrong maps.
 """
 
 OUTRO = """\
