@@ -62,6 +62,7 @@ import base64
 import contextlib
 import io
 import signal
+import textwrap
 import warnings
 import zlib
 
@@ -94,7 +95,9 @@ def unpack(text):
 
 def _show(x):
     """An input, printed so that it can be pasted back (shortest round-trip digits)."""
-    text = np.array2string(np.asarray(x), separator=", ", floatmode="unique", max_line_width=110)
+    text = np.array2string(
+        np.asarray(x), separator=", ", floatmode="unique", prefix="np.array(", max_line_width=100
+    )
     return f"np.array({text})"
 
 
@@ -160,9 +163,10 @@ def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=N
             failures.append((badness, what, i))
     if failures:
         badness, what, i = max(failures, key=lambda failure: failure[0])
+        summary = f"{name}: {regime} {what} ({len(failures)} of {len(inputs)} inputs fail)."
         raise CheckError(
-            f"{name}: {regime} {what}; worst input: {_show(inputs[i])} "
-            f"({len(failures)} of {len(inputs)} inputs fail). {hint}"
+            f"{textwrap.fill(summary, 95)}\\nWorst input:\\n{_show(inputs[i])}\\n"
+            + textwrap.fill(f"Hint: {hint}", 95)
         )
     print(f"{name}: {regime}: all {len(inputs)} inputs pass.")
 
@@ -179,7 +183,8 @@ def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
             if "did not return" in problem:
                 break
     if wrong:
-        raise CheckError(f"{name}: {regime}: {'; '.join(wrong)}. {hint}")
+        summary = textwrap.fill(f"{name}: {regime}: {'; '.join(wrong)}.", 95)
+        raise CheckError(f"{summary}\\n" + textwrap.fill(f"Hint: {hint}", 95))
     print(f"{name}: {regime}: all {len(cases)} verdicts right.")
 '''
 

@@ -385,11 +385,12 @@ def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course
     )
     message = re.search(
         r"log_so3: for rotations within 1e-4 \.\.\. 1e-14 of pi the (result is off by|function)"
-        r".{0,600}?worst input: np\.array\(.{0,600}?chapter \"The logarithm\"",
+        r".{0,600}?Worst input:\nnp\.array\(.{0,900}?chapter \"The logarithm\"",
         textbook,
         re.S,
     )
     assert message, "the near-pi failure message is missing from the feedback"
+    assert "Hint: Near pi, dividing by 2 sin(tau) divides two tiny numbers" in message.group(0)
 
 
 def test_students_validate_with_nbgrader(course, tmp_path) -> None:

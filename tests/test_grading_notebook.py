@@ -167,7 +167,8 @@ def test_a_verify_lemma_that_always_says_true_fails() -> None:
     assert always != ma.SOLUTION_LEMMA
     failures = ma.failed_checks([ma.LemmaTest()], (always,))
     assert len(failures) == 1
-    assert "for twice the hat map the function returned True (expected False)" in failures[0]
+    message = " ".join(failures[0].split())
+    assert "for twice the hat map the function returned True (expected False)" in message
 
 
 def test_a_sign_flipped_log_fails_only_where_the_sign_is_determined() -> None:
@@ -186,8 +187,9 @@ def test_check_fails_on_nan_exception_and_wrong_value_and_names_the_worst_input(
     inputs, expected = [[1.0, 2.0], [3.0, 4.0]], [[2.0, 4.0], [6.0, 8.0]]
     with contextlib.redirect_stdout(io.StringIO()):
         check("f", "on doubling", lambda x: 2 * x, inputs, expected, atol=0)
-    with pytest.raises(error, match=r"f: on doubling the result is off by 4 .*3\., 4\."):
+    with pytest.raises(error, match=r"f: on doubling the result is off by 4 ") as failure:
         check("f", "on doubling", lambda x: x * [2, 2.5 - x[0] / 2], inputs, expected, atol=1e-9)
+    assert "(1 of 2 inputs fail).\nWorst input:\nnp.array([3., 4.])" in str(failure.value)
     with pytest.raises(error, match="returned NaN"):
         check("f", "r", lambda x: x * np.nan, inputs, expected, atol=1)
     with pytest.raises(error, match="raised ZeroDivisionError"):
