@@ -1,0 +1,230 @@
+"""Cost of grading: ``grader/course.py autograde`` on N submissions against the floor.
+
+The real pipeline on a temporary copy of the course: ``course.py release``, N submissions made
+from the released notebook with the source notebook's answers typed in (solution delimiters
+removed), then ``course.py autograde so3-exp-log``, timed from the outside (interpreter start
+included). The floor is the same (autograded) notebook executed once by nbclient, kernel start
+included. CPU seconds of the autograde process and its children over its wall time tell how many
+cores it keeps busy.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import nbformat
+from jupyter_client.manager import start_new_kernel
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[1]
+ASSIGNMENT = "so3-exp-log"
+NOTEBOOK = "so3_exp_log"
+KERNEL = "python3"
+CELL_TIMEOUT = 60
+
+
+def _env() -> dict[str, str]:
+    """The environment of the grading commands: the default configuration (SQLite gradebook in
+    the copy, no sandbox), Python warnings off."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    for name in ("SO3_GRADEBOOK_URL", "SO3_SANDBOX", "SO3_KERNEL_NAME", "SO3_CELL_TIMEOUT"):
+        env.pop(name, None)
+    return env
+
+
+def _course_py(course: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "grader/course.py", *args],
+        cwd=course,
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=3600,
+    )
+
+
+def copy_course(dest: Path) -> Path:
+    """The grading part of the course (grader/ without generated files, the exercise source)."""
+    generated = {"release", "submitted", "autograded", "feedback", "solution", "__pycache__"}
+    shutil.copytree(
+        ROOT / "grader",
+        dest / "grader",
+        ignore=lambda folder, names: [
+            n for n in names if n in generated or n.endswith((".db", ".csv"))
+        ],
+    )
+    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, dest / "notebooks" / ASSIGNMENT)
+    return dest
+
+
+def student_answers(source: nbformat.NotebookNode) -> dict[str, str]:
+    """The source notebook's answer cells without the solution delimiters: what a student types."""
+    return {
+        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
+        for cell in source.cells
+        if cell.metadata.get("nbgrader", {}).get("solution")
+    }
+
+
+def make_submissions(course: Path, n: int) -> list[str]:
+    """``n`` submissions: the released notebook with every answer filled in."""
+    released = course / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    source = nbformat.read(course / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
+    answers = student_answers(source)
+    students = [f"student{i:03d}" for i in range(1, n + 1)]
+    for student in students:
+        nb = nbformat.read(released, as_version=4)
+        filled = 0
+        for cell in nb.cells:
+            if cell.id in answers:
+                cell.source = answers[cell.id]
+                filled += 1
+        if filled != len(answers):
+            raise RuntimeError(f"released notebook has {filled} of {len(answers)} answer cells")
+        folder = course / "grader" / "submitted" / student / ASSIGNMENT
+        folder.mkdir(parents=True)
+        nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
+    return students
+
+
+@dataclass
+class Autograde:
+    submissions: int
+    wall: float  # seconds, whole command
+    cpu: float  # user + system seconds of the command and its children
+    graded: int  # submissions graded with full marks
+    per_student: list[float]  # seconds per student, as course.py prints them
+
+    @property
+    def per_submission(self) -> float:
+        return self.wall / self.submissions
+
+    @property
+    def cores_used(self) -> float:
+        return self.cpu / self.wall
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def autograde(n: int, workdir: Path) -> tuple[Autograde, Path]:
+    """Release, ``n`` submissions, timed ``course.py autograde``; returns also the course copy."""
+    course = copy_course(workdir / f"course-{n}")
+    release = _course_py(course, "release", ASSIGNMENT)
+    if release.returncode != 0:
+        raise RuntimeError(f"release failed:\n{release.stdout}\n{release.stderr}")
+    make_submissions(course, n)
+    cpu0 = _children_cpu()
+    start = time.perf_counter()
+    result = _course_py(course, "autograde", ASSIGNMENT)
+    wall = time.perf_counter() - start
+    cpu = _children_cpu() - cpu0
+    lines = re.findall(
+        r"^\[\d+/\d+\] \S+: graded, ([\d.]+)/([\d.]+) points \(([\d.]+) s\)$",
+        result.stdout,
+        re.M,
+    )
+    full = sum(1 for score, top, _ in lines if float(score) == float(top) > 0)
+    if result.returncode != 0 or full != n:
+        raise RuntimeError(
+            f"autograde of {n} full-mark submissions graded {full} with full marks:\n"
+            f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+        )
+    return Autograde(n, wall, cpu, full, [float(s) for *_, s in lines]), course
+
+
+def _execute(path: Path) -> float:
+    """Seconds to execute the notebook at ``path`` with nbclient, kernel start included."""
+    nb = nbformat.read(path, as_version=4)
+    start = time.perf_counter()
+    client = NotebookClient(
+        nb,
+        timeout=CELL_TIMEOUT,
+        kernel_name=KERNEL,
+        resources={"metadata": {"path": str(path.parent)}},
+    )
+    client.execute(stderr=subprocess.DEVNULL)  # the kernel's banner warnings
+    return time.perf_counter() - start
+
+
+def _kernel_start() -> float:
+    """Seconds from nothing to a kernel that answers (start, wait until ready), then shut down."""
+    start = time.perf_counter()
+    manager, client = start_new_kernel(
+        kernel_name=KERNEL, startup_timeout=120, stderr=subprocess.DEVNULL
+    )
+    seconds = time.perf_counter() - start
+    client.stop_channels()
+    manager.shutdown_kernel(now=True)
+    return seconds
+
+
+@dataclass
+class Floor:
+    seconds: float  # median, one notebook, kernel start included
+    kernel_start: float  # median
+    runs: int
+    one_process: float  # seconds, one execution in its own process (interpreter start included)
+    two_at_once: float  # seconds per notebook when two such processes run at the same time
+
+
+def _execute_in_subprocess(path: Path) -> subprocess.Popen:
+    code = (
+        "import sys, nbformat; from nbclient import NotebookClient; "
+        "nb = nbformat.read(sys.argv[1], as_version=4); "
+        f"NotebookClient(nb, timeout={CELL_TIMEOUT}, kernel_name={KERNEL!r}, "
+        "resources={'metadata': {'path': sys.argv[2]}}).execute()"
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(path), str(path.parent)],
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def floor(course: Path, runs: int) -> Floor:
+    """The floor: the first autograded notebook of ``course`` executed by nbclient."""
+    graded = sorted((course / "grader" / "autograded").glob(f"*/{ASSIGNMENT}/{NOTEBOOK}.ipynb"))
+    if not graded:
+        raise RuntimeError("no autograded notebook to execute")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{NOTEBOOK}.ipynb"
+        shutil.copy(graded[0], path)
+        _execute(path)  # warm-up: file caches, bytecode
+        seconds = statistics.median(_execute(path) for _ in range(runs))
+        kernel = statistics.median(_kernel_start() for _ in range(runs))
+        # One execution in its own process, then two at once (interpreter start included).
+        times = {}
+        for count in (1, 2):
+            start = time.perf_counter()
+            procs = [_execute_in_subprocess(path) for _ in range(count)]
+            codes = [p.wait(timeout=600) for p in procs]
+            times[count] = (time.perf_counter() - start) / count
+            if any(codes):
+                raise RuntimeError(f"execution in a subprocess failed with exit codes {codes}")
+    return Floor(seconds, kernel, runs, times[1], times[2])
+
+
+def grading(sizes: list[int], floor_runs: int) -> tuple[list[Autograde], Floor]:
+    with tempfile.TemporaryDirectory(prefix="bench-grading-") as tmp:
+        results = []
+        first_course = None
+        for n in sizes:
+            result, course = autograde(n, Path(tmp))
+            results.append(result)
+            if first_course is None:
+                first_course = course
+        return results, floor(first_course, floor_runs)

@@ -1,0 +1,325 @@
+"""Benchmarks of the course: reference module vs SciPy (speed, accuracy), grading cost, book build.
+
+    .venv/bin/python bench/run.py                  full run (minutes), writes bench/RESULTS.md
+    .venv/bin/python bench/run.py --smoke -o X.md  tiny sizes (under a minute), smoke test
+    options: --skip-grading, --skip-book, --submissions 1,10,50, --batches 1,1000,1000000
+
+Prints the tables (one markdown block) and writes them, with the machine they ran on, to the
+output file. No number here is checked by a test; the goals are stated beside the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib.metadata
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+BENCH = Path(__file__).resolve().parent
+ROOT = BENCH.parent
+for folder in (ROOT, BENCH):  # `solutions` and the modules of this folder
+    if str(folder) not in sys.path:
+        sys.path.insert(0, str(folder))
+
+import book_build  # noqa: E402
+import grading_cost  # noqa: E402
+import numerics  # noqa: E402
+
+EXP_GOAL, LOG_GOAL = 1.0, 2.0  # speed vs SciPy at 1e6 rotations
+GOAL_BATCH = 10**6
+GRADING_GOAL, GRADING_GOAL_AT = 1.5, 50  # seconds per submission vs floor, at 50 submissions
+
+
+def machine() -> list[str]:
+    """Lines describing the machine, the versions and the commit."""
+    model = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    versions = ", ".join(
+        f"{name} {importlib.metadata.version(name)}"
+        for name in ("numpy", "scipy", "mpmath", "nbgrader", "nbclient", "jupyter-book")
+    )
+    try:
+        commit = subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    return [
+        f"- CPU: {model}, {os.cpu_count()} cores ({usable} usable by this process)",
+        f"- Python {platform.python_version()} ({platform.system()} {platform.release()}), "
+        + versions,
+        f"- Date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, commit {commit}",
+        f"- Load average (1, 5, 15 min) at the start: {load}",
+    ]
+
+
+def table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
+
+
+def _batch(n: int) -> str:
+    return f"1e{round(np.log10(n))}" if n >= 1000 and 10 ** round(np.log10(n)) == n else str(n)
+
+
+def _goal(ratio: float, goal: float) -> str:
+    return f">= {goal:.1f}: {'met' if ratio >= goal else 'NOT met'}"
+
+
+def speed_table(results: list[numerics.Speed]) -> list[str]:
+    rows = []
+    for r in results:
+        goal = "-"
+        if r.batch == GOAL_BATCH:
+            goal = _goal(r.ratio, EXP_GOAL if r.function == "exp_so3" else LOG_GOAL)
+        rows.append(
+            [
+                r.function,
+                _batch(r.batch),
+                f"{r.ours * 1e6:.4g}",
+                f"{r.scipy * 1e6:.4g}",
+                f"{r.batch / r.ours:.3g}",
+                f"{r.batch / r.scipy:.3g}",
+                f"{r.ratio:.2f}",
+                goal,
+            ]
+        )
+    runs = results[0].runs
+    return [
+        f"**Speed** (median of {runs} runs, the two libraries timed alternately on the same "
+        "random rotations, angles in [0, pi)); SciPy: `Rotation.from_rotvec(w).as_matrix()`, "
+        "`Rotation.from_matrix(R).as_rotvec()`; speed ratio = SciPy time / solutions time",
+        "",
+        *table(
+            [
+                "function",
+                "batch",
+                "solutions: µs per call",
+                "SciPy: µs per call",
+                "solutions: rotations/s",
+                "SciPy: rotations/s",
+                "speed ratio (×)",
+                "goal (× SciPy at 1e6)",
+            ],
+            rows,
+        ),
+    ]
+
+
+def accuracy_table(results: list[numerics.Accuracy]) -> list[str]:
+    rows = [
+        [
+            r.regime,
+            numerics.REGIME_ANGLES[r.regime],
+            str(r.samples),
+            f"{r.exp_ours:.2g}",
+            f"{r.exp_scipy:.2g}",
+            f"{r.log_ours:.2g}",
+            f"{r.log_scipy:.2g}",
+        ]
+        for r in results
+    ]
+    return [
+        "**Accuracy** against mpmath at 50 digits (random axes; at pi also the coordinate "
+        "axes): exp error = max |R - R_ref| over the entries; log error = |w - w_ref| / |w_ref| "
+        "for the float64 rounding of exp(w), w_ref the logarithm of its nearest rotation "
+        "(up to sign at pi)",
+        "",
+        *table(
+            [
+                "regime",
+                "angle",
+                "samples",
+                "exp_so3: solutions",
+                "exp_so3: SciPy",
+                "log_so3: solutions",
+                "log_so3: SciPy",
+            ],
+            rows,
+        ),
+    ]
+
+
+def grading_table(results: list[grading_cost.Autograde], floor: grading_cost.Floor) -> list[str]:
+    f = floor.seconds
+    rows = [
+        [
+            "floor: the graded notebook run once by nbclient, kernel start included",
+            "1",
+            f"{f:.2f}",
+            f"{f:.2f}",
+            "1.00",
+            "-",
+            "-",
+        ],
+        ["kernel start alone (start, ready, shut down)", "1", *[f"{floor.kernel_start:.2f}"] * 2]
+        + [f"{floor.kernel_start / f:.2f}", "-", "-"],
+        ["floor in its own Python process", "1", *[f"{floor.one_process:.2f}"] * 2]
+        + [f"{floor.one_process / f:.2f}", "-", "-"],
+        [
+            "two such processes at once (per notebook)",
+            "2",
+            f"{2 * floor.two_at_once:.2f}",
+            f"{floor.two_at_once:.2f}",
+            f"{floor.two_at_once / f:.2f}",
+            "-",
+            "-",
+        ],
+    ]
+    for r in results:
+        goal = "-"
+        if r.submissions == GRADING_GOAL_AT:
+            ratio = r.per_submission / f
+            goal = f"<= {GRADING_GOAL:.1f}: {'met' if ratio <= GRADING_GOAL else 'NOT met'}"
+        rows.append(
+            [
+                "`course.py autograde so3-exp-log` (full-mark submissions)",
+                str(r.submissions),
+                f"{r.wall:.2f}",
+                f"{r.per_submission:.2f}",
+                f"{r.per_submission / f:.2f}",
+                f"{r.cores_used:.2f}",
+                goal,
+            ]
+        )
+    return [
+        "**Grading cost** (default configuration: SQLite gradebook, no sandbox; a fresh copy of "
+        f"the course per row; floor: median of {floor.runs} runs); cores busy = CPU seconds of "
+        "the command and its children / wall seconds",
+        "",
+        *table(
+            [
+                "what",
+                "submissions",
+                "wall (s)",
+                "s per submission",
+                "× floor",
+                "cores busy",
+                "goal (× floor at 50)",
+            ],
+            rows,
+        ),
+    ]
+
+
+def book_table(b: book_build.BookBuild) -> list[str]:
+    command = " ".join(("jupyter-book build .", *b.flags))
+    what = "a two-page book (smoke run)" if b.smoke else "the book"
+    status = {True: "ok", False: "FAILED"}
+    return [
+        f"**Book** (`{command}` on a temporary copy of the files of {what}; "
+        "notebook times from jupyter-cache)",
+        "",
+        *table(
+            ["build", "wall (s)", "result"],
+            [
+                [
+                    f"clean build ({b.pages} notebooks executed)",
+                    f"{b.clean:.1f}",
+                    status[b.clean_ok],
+                ],
+                ["cached rebuild (nothing changed)", f"{b.cached:.1f}", status[b.cached_ok]],
+                ["execution of all notebooks (sum)", f"{b.executing:.1f}", "-"],
+                [f"slowest notebook: `{b.slowest}`", f"{b.slowest_seconds:.1f}", "-"],
+            ],
+        ),
+    ]
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        values = [int(float(x)) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}"
+        ) from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--smoke", action="store_true", help="tiny sizes (a quick check)")
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        default=None,
+        help="markdown file to write (default bench/RESULTS.md; none for --smoke)",
+    )
+    parser.add_argument("--skip-grading", action="store_true")
+    parser.add_argument("--skip-book", action="store_true")
+    parser.add_argument("--submissions", type=_ints, default=None, help="default 1,10,50")
+    parser.add_argument("--batches", type=_ints, default=None, help="default 1,1000,1000000")
+    args = parser.parse_args(argv)
+    smoke = args.smoke
+    batches = args.batches or ([1, 10, 100] if smoke else [1, 1000, GOAL_BATCH])
+    submissions = args.submissions or ([1] if smoke else [1, 10, GRADING_GOAL_AT])
+    runs = 5 if smoke else 7
+    samples = 10 if smoke else 300
+    floor_runs = 1 if smoke else 3
+    output = args.output if args.output or smoke else BENCH / "RESULTS.md"
+
+    header = machine()
+    rng = np.random.default_rng(20261214)
+    started = time.perf_counter()
+
+    def progress(what: str) -> None:
+        print(f"[{time.perf_counter() - started:6.1f} s] {what}", file=sys.stderr, flush=True)
+
+    progress(f"speed, batches {batches}")
+    sections = [speed_table(numerics.speed(batches, runs, rng))]
+    progress(f"accuracy, {samples} samples per regime")
+    sections.append(accuracy_table(numerics.accuracy(samples, rng)))
+    if not args.skip_grading:
+        progress(f"grading, {submissions} submissions")
+        sections.append(grading_table(*grading_cost.grading(submissions, floor_runs)))
+    if not args.skip_book:
+        progress("book: clean build, cached rebuild")
+        sections.append(book_table(book_build.book(smoke=smoke)))
+    progress("done")
+
+    body = []
+    for section in sections:
+        body += [*section, ""]
+    text = "\n".join(body).rstrip() + "\n"
+    print(text)
+    if output is not None:
+        total = time.perf_counter() - started
+        command = "bench/run.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        page = [
+            "# Benchmark results",
+            "",
+            f"Written by `{command.strip()}` ({total:.0f} s). Machine:",
+            "",
+            *header,
+            "",
+            text,
+        ]
+        output.write_text("\n".join(page))
+        print(f"written to {output}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,96 @@
+"""Smoke run of the benchmarks (bench/run.py --smoke): every section runs at tiny sizes and its
+table has the expected rows with numbers in them. No time is asserted."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NUMBER = re.compile(r"[-+]?\d+(\.\d+)?([eE][-+]?\d+)?")
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("bench") / "RESULTS.md"
+    result = subprocess.run(
+        [sys.executable, "bench/run.py", "--smoke", "--output", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    return {"stdout": result.stdout, "text": out.read_text()}
+
+
+def rows(text: str) -> dict[str, list[list[str]]]:
+    """Table rows (cells) by the first cell, separator lines left out."""
+    table: dict[str, list[list[str]]] = {}
+    for line in text.splitlines():
+        if line.startswith("|") and not line.startswith("| ---"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            table.setdefault(cells[0], []).append(cells)
+    return table
+
+
+def is_number(cell: str) -> bool:
+    return NUMBER.fullmatch(cell) is not None and float(cell) >= 0
+
+
+def test_results_file_names_the_machine_and_holds_the_printed_tables(smoke) -> None:
+    text = smoke["text"]
+    assert re.search(r"^- CPU: .+, \d+ cores", text, re.M)
+    for name in ("Python 3.", "numpy ", "scipy ", "Date: 20"):
+        assert name in text, f"{name!r} missing from the machine description"
+    assert smoke["stdout"].strip() in text
+
+
+def test_speed_rows_for_both_functions_at_each_batch_size(smoke) -> None:
+    table = rows(smoke["text"])
+    for function in ("exp_so3", "log_so3"):
+        found = table.get(function, [])
+        assert [r[1] for r in found] == ["1", "10", "100"], found
+        for row in found:
+            assert all(is_number(c) for c in row[2:7]), row
+            assert float(row[2]) > 0 and float(row[3]) > 0, row
+
+
+def test_accuracy_rows_for_every_regime_with_small_errors(smoke) -> None:
+    table = rows(smoke["text"])
+    for regime in ("tiny", "moderate", "near pi", "pi", "past pi"):
+        (row,) = table[regime]
+        assert row[2] == "10"
+        errors = [float(c) for c in row[3:7] if is_number(c)]
+        assert len(errors) == 4, row
+        # float64 results against a 50-digit reference: far below 1e-10, never exactly 0 at pi
+        assert max(errors) < 1e-10, row
+    assert min(float(c) for c in table["pi"][0][3:7]) > 0
+
+
+def test_grading_rows_floor_and_autograde(smoke) -> None:
+    table = rows(smoke["text"])
+    floor = next(v for k, v in table.items() if k.startswith("floor: "))[0]
+    autograde = next(v for k, v in table.items() if "course.py autograde" in k)
+    assert [r[1] for r in autograde] == ["1"]
+    for row in [floor, *autograde]:
+        assert all(is_number(c) for c in row[1:5]), row
+    assert is_number(autograde[0][5]), autograde  # cores busy
+    assert float(floor[2]) > 0
+
+
+def test_book_rows_clean_and_cached_build(smoke) -> None:
+    table = rows(smoke["text"])
+    clean = next(v for k, v in table.items() if k.startswith("clean build"))[0]
+    cached = table["cached rebuild (nothing changed)"][0]
+    slowest = next(v for k, v in table.items() if k.startswith("slowest notebook: "))[0]
+    assert clean[2] == "ok" and cached[2] == "ok"
+    for row in (clean, cached, slowest):
+        assert is_number(row[1]), row
+    assert "04-exp-is-a-rotation" in slowest[0] or "intro" in slowest[0]
