@@ -411,3 +411,47 @@ def test_students_validate_with_nbgrader(course, tmp_path) -> None:
         [nbgrader, "validate", f"{NOTEBOOK}.ipynb"], cwd=blank, capture_output=True, text=True
     )
     assert "VALIDATION FAILED" in result.stdout, result.stdout
+
+
+def test_grading_in_the_sandbox_gives_the_same_scores(course, tmp_path) -> None:
+    """SO3_SANDBOX=1 switches the kernel to grader/sandbox/ by configuration alone."""
+    (tmp_path / "grader").mkdir()
+    for name in ("nbgrader_config.py", "course.py"):
+        shutil.copy(ROOT / "grader" / name, tmp_path / "grader" / name)
+    shutil.copytree(ROOT / "grader" / "sandbox", tmp_path / "grader" / "sandbox")
+    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp_path / "notebooks" / ASSIGNMENT)
+    students = ("full", "textbook_log")
+    for student in students:
+        shutil.copytree(
+            course["tmp"] / "grader" / "submitted" / student,
+            tmp_path / "grader" / "submitted" / student,
+        )
+    # a submission that can tell whether it sees the course folder: in the sandbox it cannot
+    snoop = nbformat.read(course["released"], as_version=4)
+    for cell in snoop.cells:
+        if cell.id in course["answers"]:
+            cell.source = course["answers"][cell.id]
+        if cell.id == "hat_answer":
+            cell.source += (
+                f"\n\n\nimport os\n\nif os.path.exists({str(tmp_path / 'notebooks')!r}):\n"
+                "    def hat(w):\n        raise RuntimeError('the course folder is visible')\n"
+            )
+    folder = tmp_path / "grader" / "submitted" / "snoop" / ASSIGNMENT
+    folder.mkdir(parents=True)
+    nbformat.write(snoop, folder / f"{NOTEBOOK}.ipynb")
+    env = {**os.environ, "SO3_SANDBOX": "1"}
+    for command in ("release", "autograde", "grades"):
+        result = subprocess.run(
+            [PY, "grader/course.py", command],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=600,
+            env=env,
+        )
+        assert result.returncode == 0, f"{command}:\n{result.stdout}\n{result.stderr}"
+    with (tmp_path / "grader" / "grades-by-question.csv").open() as handle:
+        sandboxed = {(r["student"], r["grade_id"]): r["score"] for r in csv.DictReader(handle)}
+    expected = {key: score for key, score in course["scores"].items() if key[0] in students}
+    assert {key: score for key, score in sandboxed.items() if key[0] in students} == expected
+    assert sandboxed[("snoop", "hat_generic")] == "2", "the kernel saw the course folder"
