@@ -10,6 +10,7 @@ cores it keeps busy.
 
 from __future__ import annotations
 
+import csv
 import os
 import re
 import resource
@@ -76,12 +77,11 @@ def student_answers(source: nbformat.NotebookNode) -> dict[str, str]:
     }
 
 
-def make_submissions(course: Path, n: int) -> list[str]:
-    """``n`` submissions: the released notebook with every answer filled in."""
+def make_submissions(course: Path, students: list[str]) -> None:
+    """One submission per student: the released notebook with every answer filled in."""
     released = course / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     source = nbformat.read(course / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = student_answers(source)
-    students = [f"student{i:03d}" for i in range(1, n + 1)]
     for student in students:
         nb = nbformat.read(released, as_version=4)
         filled = 0
@@ -94,7 +94,15 @@ def make_submissions(course: Path, n: int) -> list[str]:
         folder = course / "grader" / "submitted" / student / ASSIGNMENT
         folder.mkdir(parents=True)
         nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
-    return students
+
+
+def released_course(dest: Path) -> Path:
+    """A copy of the course with the assignment released (``course.py release``)."""
+    course = copy_course(dest)
+    release = _course_py(course, "release", ASSIGNMENT)
+    if release.returncode != 0:
+        raise RuntimeError(f"release failed:\n{release.stdout}\n{release.stderr}")
+    return course
 
 
 @dataclass
@@ -113,6 +121,11 @@ class Autograde:
     def cores_used(self) -> float:
         return self.cpu / self.wall
 
+    @property
+    def mean_student(self) -> float:
+        """Mean seconds of nbgrader's autograde of one student (course.py's own timing)."""
+        return statistics.fmean(self.per_student)
+
 
 def _children_cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -121,11 +134,8 @@ def _children_cpu() -> float:
 
 def autograde(n: int, workdir: Path) -> tuple[Autograde, Path]:
     """Release, ``n`` submissions, timed ``course.py autograde``; returns also the course copy."""
-    course = copy_course(workdir / f"course-{n}")
-    release = _course_py(course, "release", ASSIGNMENT)
-    if release.returncode != 0:
-        raise RuntimeError(f"release failed:\n{release.stdout}\n{release.stderr}")
-    make_submissions(course, n)
+    course = released_course(workdir / f"course-{n}")
+    make_submissions(course, [f"student{i:03d}" for i in range(1, n + 1)])
     cpu0 = _children_cpu()
     start = time.perf_counter()
     result = _course_py(course, "autograde", ASSIGNMENT)
@@ -207,18 +217,79 @@ def floor(course: Path, runs: int) -> Floor:
         seconds = statistics.median(_execute(path) for _ in range(runs))
         kernel = statistics.median(_kernel_start() for _ in range(runs))
         # One execution in its own process, then two at once (interpreter start included).
-        times = {}
-        for count in (1, 2):
-            start = time.perf_counter()
-            procs = [_execute_in_subprocess(path) for _ in range(count)]
-            codes = [p.wait(timeout=600) for p in procs]
-            times[count] = (time.perf_counter() - start) / count
-            if any(codes):
-                raise RuntimeError(f"execution in a subprocess failed with exit codes {codes}")
-    return Floor(seconds, kernel, runs, times[1], times[2])
+        times: dict[int, list[float]] = {1: [], 2: []}
+        for _ in range(runs):
+            for count in (1, 2):
+                start = time.perf_counter()
+                procs = [_execute_in_subprocess(path) for _ in range(count)]
+                codes = [p.wait(timeout=600) for p in procs]
+                times[count].append((time.perf_counter() - start) / count)
+                if any(codes):
+                    raise RuntimeError(f"execution in a subprocess failed with exit codes {codes}")
+    return Floor(seconds, kernel, runs, statistics.median(times[1]), statistics.median(times[2]))
 
 
-def grading(sizes: list[int], floor_runs: int) -> tuple[list[Autograde], Floor]:
+@dataclass
+class Parallel:
+    submissions: int
+    processes: int
+    wall: float
+    cpu: float
+    graded: int  # full-mark submissions in the gradebook afterwards
+    errors: int  # processes that failed, plus "database is locked" messages
+
+    @property
+    def per_submission(self) -> float:
+        return self.wall / self.submissions
+
+    @property
+    def cores_used(self) -> float:
+        return self.cpu / self.wall
+
+
+def parallel_autograde(n: int, processes: int, workdir: Path) -> Parallel:
+    """``processes`` runs of ``nbgrader autograde`` at once, each on its own share of ``n``
+    submissions (``--student`` glob), on one SQLite gradebook: does it speed up, is it safe?"""
+    course = released_course(workdir / f"parallel-{n}")
+    groups = [[f"w{k}-{i:03d}" for i in range(k, n, processes)] for k in range(processes)]
+    make_submissions(course, [s for group in groups for s in group])
+    nbgrader = str(Path(sys.executable).parent / "nbgrader")
+    env = _env()
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    cpu0 = _children_cpu()
+    start = time.perf_counter()
+    procs = [
+        subprocess.Popen(
+            [nbgrader, "autograde", ASSIGNMENT, f"--student=w{k}-*", "--force"],
+            cwd=course / "grader",
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for k in range(processes)
+    ]
+    outputs = [p.communicate(timeout=3600)[0] for p in procs]
+    wall = time.perf_counter() - start
+    cpu = _children_cpu() - cpu0
+    errors = sum(p.returncode != 0 for p in procs)
+    errors += sum(out.count("database is locked") for out in outputs)
+    grades = _course_py(course, "grades", ASSIGNMENT)
+    graded = 0
+    if grades.returncode == 0:
+        with (course / "grader" / "grades.csv").open(newline="") as handle:
+            graded = sum(
+                1
+                for row in csv.DictReader(handle)
+                if row["status"] == "graded" and float(row["score"]) == float(row["max_score"])
+            )
+    return Parallel(n, processes, wall, cpu, graded, errors)
+
+
+def grading(
+    sizes: list[int], floor_runs: int, parallel: int
+) -> tuple[list[Autograde], Floor, Parallel | None]:
+    """Autograde at each size, the floor, and (``parallel`` > 0 submissions) two processes."""
     with tempfile.TemporaryDirectory(prefix="bench-grading-") as tmp:
         results = []
         first_course = None
@@ -227,4 +298,5 @@ def grading(sizes: list[int], floor_runs: int) -> tuple[list[Autograde], Floor]:
             results.append(result)
             if first_course is None:
                 first_course = course
-        return results, floor(first_course, floor_runs)
+        both = parallel_autograde(parallel, 2, Path(tmp)) if parallel else None
+        return results, floor(first_course, floor_runs), both

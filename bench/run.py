@@ -159,31 +159,30 @@ def accuracy_table(results: list[numerics.Accuracy]) -> list[str]:
     ]
 
 
-def grading_table(results: list[grading_cost.Autograde], floor: grading_cost.Floor) -> list[str]:
+def grading_table(
+    results: list[grading_cost.Autograde],
+    floor: grading_cost.Floor,
+    parallel: grading_cost.Parallel | None,
+) -> list[str]:
     f = floor.seconds
+
+    def row(what: str, n: int, wall: float, per: float, cores: str = "-", goal: str = "-"):
+        return [what, str(n), f"{wall:.2f}", f"{per:.2f}", f"{per / f:.2f}", cores, goal]
+
     rows = [
-        [
-            "floor: the graded notebook run once by nbclient, kernel start included",
-            "1",
-            f"{f:.2f}",
-            f"{f:.2f}",
-            "1.00",
-            "-",
-            "-",
-        ],
-        ["kernel start alone (start, ready, shut down)", "1", *[f"{floor.kernel_start:.2f}"] * 2]
-        + [f"{floor.kernel_start / f:.2f}", "-", "-"],
-        ["floor in its own Python process", "1", *[f"{floor.one_process:.2f}"] * 2]
-        + [f"{floor.one_process / f:.2f}", "-", "-"],
-        [
+        row("floor: the graded notebook run once by nbclient, kernel start included", 1, f, f),
+        row("kernel start alone (start, ready, shut down)", 1, *[floor.kernel_start] * 2),
+        row(
+            "floor in its own Python process (interpreter start included)",
+            1,
+            *[floor.one_process] * 2,
+        ),
+        row(
             "two such processes at once (per notebook)",
-            "2",
-            f"{2 * floor.two_at_once:.2f}",
-            f"{floor.two_at_once:.2f}",
-            f"{floor.two_at_once / f:.2f}",
-            "-",
-            "-",
-        ],
+            2,
+            2 * floor.two_at_once,
+            floor.two_at_once,
+        ),
     ]
     for r in results:
         goal = "-"
@@ -191,20 +190,43 @@ def grading_table(results: list[grading_cost.Autograde], floor: grading_cost.Flo
             ratio = r.per_submission / f
             goal = f"<= {GRADING_GOAL:.1f}: {'met' if ratio <= GRADING_GOAL else 'NOT met'}"
         rows.append(
-            [
+            row(
                 "`course.py autograde so3-exp-log` (full-mark submissions)",
-                str(r.submissions),
-                f"{r.wall:.2f}",
-                f"{r.per_submission:.2f}",
-                f"{r.per_submission / f:.2f}",
+                r.submissions,
+                r.wall,
+                r.per_submission,
                 f"{r.cores_used:.2f}",
                 goal,
-            ]
+            )
+        )
+    last = results[-1]
+    rows.append(
+        row(
+            "of which nbgrader's autograde of one student (mean, as course.py times it)",
+            last.submissions,
+            sum(last.per_student),
+            last.mean_student,
+        )
+    )
+    if parallel is not None:
+        verdict = (
+            f"{parallel.graded}/{parallel.submissions} graded full marks, {parallel.errors} errors"
+        )
+        rows.append(
+            row(
+                f"{parallel.processes} `nbgrader autograde --student=<glob>` at once, one SQLite "
+                f"gradebook ({verdict})",
+                parallel.submissions,
+                parallel.wall,
+                parallel.per_submission,
+                f"{parallel.cores_used:.2f}",
+            )
         )
     return [
         "**Grading cost** (default configuration: SQLite gradebook, no sandbox; a fresh copy of "
-        f"the course per row; floor: median of {floor.runs} runs); cores busy = CPU seconds of "
-        "the command and its children / wall seconds",
+        f"the course per row; floor and its variants: median of {floor.runs} runs); × floor = "
+        "seconds per submission / floor; cores busy = CPU seconds of the command and its "
+        "children / wall seconds",
         "",
         *table(
             [
@@ -293,7 +315,11 @@ def main(argv: list[str] | None = None) -> int:
     sections.append(accuracy_table(numerics.accuracy(samples, rng)))
     if not args.skip_grading:
         progress(f"grading, {submissions} submissions")
-        sections.append(grading_table(*grading_cost.grading(submissions, floor_runs)))
+        sections.append(
+            grading_table(
+                *grading_cost.grading(submissions, floor_runs, parallel=2 if smoke else 10)
+            )
+        )
     if not args.skip_book:
         progress("book: clean build, cached rebuild")
         sections.append(book_table(book_build.book(smoke=smoke)))

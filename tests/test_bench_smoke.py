@@ -74,15 +74,19 @@ def test_accuracy_rows_for_every_regime_with_small_errors(smoke) -> None:
     assert min(float(c) for c in table["pi"][0][3:7]) > 0
 
 
-def test_grading_rows_floor_and_autograde(smoke) -> None:
+def test_grading_rows_floor_autograde_and_parallel(smoke) -> None:
     table = rows(smoke["text"])
     floor = next(v for k, v in table.items() if k.startswith("floor: "))[0]
     autograde = next(v for k, v in table.items() if "course.py autograde" in k)
+    per_student = next(v for k, v in table.items() if k.startswith("of which nbgrader"))[0]
+    parallel = next(v for k, v in table.items() if "nbgrader autograde --student" in k)[0]
     assert [r[1] for r in autograde] == ["1"]
-    for row in [floor, *autograde]:
+    for row in [floor, *autograde, per_student, parallel]:
         assert all(is_number(c) for c in row[1:5]), row
-    assert is_number(autograde[0][5]), autograde  # cores busy
+    for row in [*autograde, parallel]:
+        assert is_number(row[5]), row  # cores busy
     assert float(floor[2]) > 0
+    assert parallel[1] == "2" and "2/2 graded full marks" in parallel[0], parallel
 
 
 def test_book_rows_clean_and_cached_build(smoke) -> None:
