@@ -120,7 +120,7 @@ class Course:
         broken: list[tuple[str, str]] = []
         for number, student in enumerate(students, start=1):
             if student not in known:
-                print(f"warning: unknown student {student!r}: adding to the gradebook")
+                print(f"warning: unknown student {student!r}: adding to the gradebook", flush=True)
             start = time.monotonic()
             result = self.api.autograde(assignment, student, force=True, create=True)
             seconds = time.monotonic() - start
@@ -130,11 +130,13 @@ class Course:
                 with self.gradebook() as gb:
                     submission = gb.find_submission(assignment, student)
                     score, max_score = submission.score, submission.max_score
-                print(f"{prefix} graded, {score:g}/{max_score:g} points ({seconds:.1f} s)")
+                print(
+                    f"{prefix} graded, {score:g}/{max_score:g} points ({seconds:.1f} s)", flush=True
+                )
             else:
                 reason = _last_error(result)
                 broken.append((student, reason))
-                print(f"{prefix} COULD NOT BE GRADED ({seconds:.1f} s): {reason}")
+                print(f"{prefix} COULD NOT BE GRADED ({seconds:.1f} s): {reason}", flush=True)
         print(f"graded {len(students) - len(broken)} of {len(students)} submissions")
         if broken:
             print(f"{len(broken)} submission(s) could not be graded:")
