@@ -110,6 +110,17 @@ def speed(batches: list[int], runs: int, rng: np.random.Generator) -> list[Speed
     return results
 
 
+def output_allocation(batch: int, runs: int) -> float:
+    """Median seconds to allocate a ``(batch, 3, 3)`` float64 array and write it once: the part
+    of an exp call that both libraries pay for their output alone (fresh pages, first touch)."""
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        np.empty((batch, 3, 3)).fill(0.0)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
 # ----------------------------------------------------------------------------------------------
 # Accuracy
 # ----------------------------------------------------------------------------------------------

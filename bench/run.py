@@ -85,7 +85,7 @@ def _goal(ratio: float, goal: float) -> str:
     return f">= {goal:.1f}: {'met' if ratio >= goal else 'NOT met'}"
 
 
-def speed_table(results: list[numerics.Speed]) -> list[str]:
+def speed_table(results: list[numerics.Speed], allocation: float) -> list[str]:
     rows = []
     for r in results:
         goal = "-"
@@ -122,6 +122,9 @@ def speed_table(results: list[numerics.Speed]) -> list[str]:
             ],
             rows,
         ),
+        "",
+        f"Allocating and writing once the ({_batch(results[-1].batch)}, 3, 3) output array alone "
+        f"takes {allocation * 1e6:.4g} µs (median), part of every exp call above at that size.",
     ]
 
 
@@ -310,7 +313,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[{time.perf_counter() - started:6.1f} s] {what}", file=sys.stderr, flush=True)
 
     progress(f"speed, batches {batches}")
-    sections = [speed_table(numerics.speed(batches, runs, rng))]
+    allocation = numerics.output_allocation(max(batches), runs)
+    sections = [speed_table(numerics.speed(batches, runs, rng), allocation)]
     progress(f"accuracy, {samples} samples per regime")
     sections.append(accuracy_table(numerics.accuracy(samples, rng)))
     if not args.skip_grading:
