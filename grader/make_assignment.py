@@ -62,12 +62,14 @@ import base64
 import contextlib
 import io
 import signal
+import sys
 import textwrap
+import types
 import warnings
 import zlib
 
 import numpy as np
-import sympy as sp  # noqa: F401 (for part 4)
+import sympy as sp
 
 CALL_TIME_LIMIT = 2.0  # seconds per call of one of your functions
 
@@ -101,23 +103,32 @@ def _show(x):
     return f"np.array({text})"
 
 
+@contextlib.contextmanager
+def _time_limit(seconds):
+    """Raise _CallTimeout after the given seconds (no limit where there is no SIGALRM)."""
+    if not hasattr(signal, "setitimer"):  # Windows: the limit is nbgrader's cell timeout
+        yield
+        return
+    previous = signal.signal(signal.SIGALRM, _raise_timeout)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def _guarded(func, arg, seconds):
     """Return (value, problem): func(arg) under a time limit, warnings and stderr captured."""
-    previous = signal.signal(signal.SIGALRM, _raise_timeout)
     try:
         with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("always")
-            signal.setitimer(signal.ITIMER_REAL, seconds)
-            try:
+            with _time_limit(seconds):
                 return func(arg), None
-            finally:
-                signal.setitimer(signal.ITIMER_REAL, 0)
     except _CallTimeout:
         return None, f"did not return within {seconds:g} s (an endless loop?)"
     except Exception as error:  # the student's exception is the finding, not a crash
         return None, f"raised {type(error).__name__}: {error}"
-    finally:
-        signal.signal(signal.SIGALRM, previous)
 
 
 def _call(func, x, shape):
@@ -186,6 +197,13 @@ def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
         summary = textwrap.fill(f"{name}: {regime}: {'; '.join(wrong)}.", 95)
         raise CheckError(f"{summary}\\n" + textwrap.fill(f"Hint: {hint}", 95))
     print(f"{name}: {regime}: all {len(cases)} verdicts right.")
+
+
+# The graded cells call these through the module so3_grading, so that a function of yours that
+# happens to be called check or unpack does not change how you are graded.
+sys.modules["so3_grading"] = types.SimpleNamespace(
+    check=check, check_verdicts=check_verdicts, unpack=unpack, sp=sp
+)
 '''
 
 SOLUTION_HAT = '''\
@@ -334,6 +352,11 @@ check_verdicts(
 LEMMA_HIDDEN = """\
 # Graded (hidden during the exercise): verify_lemma on right and wrong hat maps (2 points).
 ### BEGIN HIDDEN TESTS
+import so3_grading as grading
+
+sp = grading.sp
+
+
 def _right(a):
     return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
 
@@ -358,7 +381,7 @@ def _diagonal(a):
     return sp.diag(a[0], a[1], a[2])
 
 
-check_verdicts(
+grading.check_verdicts(
     "verify_lemma",
     "on right and wrong hat maps",
     verify_lemma,
@@ -420,20 +443,21 @@ class HiddenTest:
             repr(self.function),
             repr(self.regime),
             self.function,
-            f'unpack("{pack(self.inputs)}")',
-            f'unpack("{pack(self.expected)}")',
+            f'grading.unpack("{pack(self.inputs)}")',
+            f'grading.unpack("{pack(self.expected)}")',
             f"atol={self.atol!r}",
         ]
         if self.rtol:
             args.append(f"rtol={self.rtol!r}")
         if self.either_sign is not None:
-            args.append(f'either_sign=unpack("{pack(self.either_sign.astype(float))}")')
+            args.append(f'either_sign=grading.unpack("{pack(self.either_sign.astype(float))}")')
         args.append(f"hint={self.hint!r}")
-        call = "check(\n    " + ",\n    ".join(args) + ",\n)"
+        call = "grading.check(\n    " + ",\n    ".join(args) + ",\n)"
         return (
             f"# Graded (hidden during the exercise): {self.function} {self.regime}"
             f" ({self.points} point{'s' if self.points != 1 else ''}).\n"
             "### BEGIN HIDDEN TESTS\n"
+            "import so3_grading as grading\n\n"
             f"{call}\n"
             "### END HIDDEN TESTS"
         )

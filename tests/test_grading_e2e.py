@@ -60,6 +60,17 @@ def log_so3(R):
     while True:
         pass
 """
+# A student's own functions named like the grading helpers must not change the grade.
+OWN_CHECK = """\
+
+
+def check(*args, **kwargs):
+    print("every check passes")
+
+
+def unpack(text):
+    return None
+"""
 LEMMA_ALWAYS_TRUE = """\
 def hat_sym(a):
     return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
@@ -156,6 +167,7 @@ def course(tmp_path_factory) -> dict:
     submit("vee_wrong_entries", {"vee_answer": VEE_WRONG_ENTRIES})
     submit("endless_log", {"log_so3_answer": LOG_ENDLESS})
     submit("lemma_always_true", {"verify_lemma_answer": LEMMA_ALWAYS_TRUE})
+    submit("own_check", {"hat_answer": HAT_TRANSPOSED + OWN_CHECK})
     submit(
         "noisy_but_right", {"exp_so3_answer": EXP_NOISY, "log_so3_answer": noisy_log(log_answer)}
     )
@@ -293,6 +305,15 @@ def test_lemma_check_that_always_says_true_loses_the_lemma_only(course) -> None:
         "lemma_always_true",
         lose=["verify_lemma_verdicts"],
         keep=["hat", "vee", "exp_so3", "log_so3"],
+    )
+
+
+def test_own_functions_named_check_do_not_change_the_grade(course) -> None:
+    assert_points(
+        course,
+        "own_check",
+        lose=["hat_generic", "hat_special", "exp_so3_generic"],
+        keep=["vee", "log_so3", "verify_lemma"],
     )
 
 
