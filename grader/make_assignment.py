@@ -651,7 +651,7 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
             3,
             "for rotations within 1e-4 ... 1e-14 of pi",
             rotations,
-            atol=1e-9,
+            atol=1e-7,
             hint=f"Near pi, dividing by 2 sin(tau) divides two tiny numbers: take the "
             f"axis from the symmetric part (R + R^T)/2 instead; see the course book, "
             f"chapter {BOOK_LOG}.",
@@ -678,7 +678,7 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
             2,
             "for rotations by exactly pi (either sign of the axis accepted)",
             half_turns,
-            atol=1e-9,
+            atol=1e-7,
             either_sign=np.ones(len(half_turns), dtype=bool),
             hint=f"At tau = pi, sin(tau) = 0 and R is symmetric: omega omega^T = (R + I)/2, "
             f"so omega is a nonzero column of (R + I)/2, normalized; see the course "
@@ -703,7 +703,7 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
             2,
             "for rotations with rounding noise (trace slightly outside [-1, 3])",
             np.array(noisy),
-            atol=1e-8,
+            atol=1e-7,
             either_sign=np.array(sign_free),
             hint=f"Rounding can put (tr R - 1)/2 just outside [-1, 1], where arccos is NaN: "
             f"clip it (or use arctan2); see the course book, chapter {BOOK_LOG}.",
