@@ -230,3 +230,24 @@ def test_check_stops_an_endless_loop_and_ignores_warnings(helpers) -> None:
 def test_check_error_renders_without_source_lines(helpers) -> None:
     failure = helpers["CheckError"]("log_so3: message")
     assert failure._render_traceback_() == ["CheckError: log_so3: message"]
+
+
+def test_regimes_separate_the_textbook_log_from_an_accurate_alternative() -> None:
+    from solutions import exp_so3, hat, log_so3, vee
+
+    tests = ma.hidden_tests(hat, vee, exp_so3, log_so3)
+    numeric = (ma.SOLUTION_HAT, ma.SOLUTION_VEE, ma.SOLUTION_EXP)
+    # arccos for the angle (half the digits near pi) with the symmetric-part axis: good enough
+    arccos = ma.SOLUTION_LOG.replace("tau = np.arctan2(s, c)", "tau = np.arccos(c)")
+    assert arccos != ma.SOLUTION_LOG
+    assert ma.failed_checks(tests, (*numeric, arccos)) == []
+    textbook = (
+        "def log_so3(R):\n"
+        "    tau = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))\n"
+        "    if tau == 0:\n"
+        "        return np.zeros(3)\n"
+        "    W = (R - R.T) / (2 * np.sin(tau))\n"
+        "    return tau * np.array([W[2, 1], W[0, 2], W[1, 0]])\n"
+    )
+    failed = {message.split(":")[0] for message in ma.failed_checks(tests, (*numeric, textbook))}
+    assert failed == {"log_so3_tiny", "log_so3_near_pi", "log_so3_at_pi", "log_so3_rounding"}
