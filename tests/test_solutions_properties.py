@@ -8,6 +8,7 @@ from the code under test. Batches must give the same bits as one call per elemen
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -30,7 +31,11 @@ from solutions import (  # noqa: E402
     vee,
 )
 
-settings.register_profile("solutions", max_examples=150, deadline=None)
+# In CI the examples are derandomized (a landing run must not depend on luck); locally each
+# run explores new examples.
+settings.register_profile(
+    "solutions", max_examples=150, deadline=None, derandomize=os.environ.get("CI") == "true"
+)
 settings.load_profile("solutions")
 
 finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False)
@@ -94,9 +99,10 @@ def test_lemma_powers_of_hat(a: np.ndarray) -> None:
     """[a]^2 = a a^T - |a|^2 I and [a]^3 = -|a|^2 [a]."""
     W = hat(a)
     n2 = float(a @ a)
-    scale = max(n2, 1e-300)
-    assert np.allclose(W @ W, np.outer(a, a) - n2 * np.eye(3), rtol=0, atol=1e-15 * scale * 4)
-    assert np.allclose(W @ W @ W, -n2 * W, rtol=0, atol=1e-15 * scale**1.5 * 8)
+    # a few roundings relative to |a|^2 and |a|^3; the 1e-300 floor covers products that
+    # underflow into subnormals (|a| below about 1e-100), where no relative bound holds
+    assert np.allclose(W @ W, np.outer(a, a) - n2 * np.eye(3), rtol=0, atol=4e-15 * n2 + 1e-300)
+    assert np.allclose(W @ W @ W, -n2 * W, rtol=0, atol=8e-15 * n2**1.5 + 1e-300)
 
 
 @given(arrays(np.float64, 3, elements=finite), arrays(np.float64, 3, elements=finite))
