@@ -16,6 +16,7 @@ import argparse
 import base64
 import contextlib
 import io
+import re
 import sys
 import zlib
 from collections.abc import Callable, Sequence
@@ -946,6 +947,28 @@ def generate() -> nbformat.NotebookNode:
     return build_notebook(tests)
 
 
+BLOB = re.compile(r'unpack\(\\?"([A-Za-z0-9+/=]+)\\?"\)')  # in cell text or in JSON
+
+
+def differences(committed: str, generated: str, rtol: float = 1e-12) -> list[str]:
+    """How two notebook texts differ, with embedded arrays compared to rtol.
+
+    Everything but the embedded arrays must be equal character for character; the arrays must
+    have equal shapes and agree to ``rtol`` (a few ulps: another CPU's libm may round the
+    reference's sines and square roots differently in the last bit).
+    """
+    if committed == generated:
+        return []
+    if BLOB.sub("unpack(...)", committed) != BLOB.sub("unpack(...)", generated):
+        return ["the notebooks differ outside the embedded arrays"]
+    found = []
+    for k, (a, b) in enumerate(zip(BLOB.findall(committed), BLOB.findall(generated), strict=True)):
+        x, y = unpack(a), unpack(b)
+        if x.shape != y.shape or not np.allclose(x, y, rtol=rtol, atol=0.0):
+            found.append(f"embedded array {k} differs")
+    return found
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true", help="only compare with the file")
@@ -953,8 +976,12 @@ def main(argv: list[str] | None = None) -> int:
     text = nbformat.writes(generate())
     if args.check:
         current = NOTEBOOK.read_text() if NOTEBOOK.exists() else ""
-        if current != text:
-            print(f"{NOTEBOOK.relative_to(ROOT)} is stale: run python grader/make_assignment.py")
+        found = differences(current, text)
+        if found:
+            print(
+                f"{NOTEBOOK.relative_to(ROOT)} is stale ({'; '.join(found)}): "
+                "run python grader/make_assignment.py"
+            )
             return 1
         print(f"{NOTEBOOK.relative_to(ROOT)} is up to date")
         return 0

@@ -52,10 +52,24 @@ def hat_literal(w: np.ndarray) -> np.ndarray:
 
 
 def test_committed_notebook_is_what_the_script_generates(source) -> None:
-    generated = ma.generate()
-    assert nbformat.writes(generated) == ma.NOTEBOOK.read_text(), (
+    generated = nbformat.writes(ma.generate())
+    assert ma.differences(ma.NOTEBOOK.read_text(), generated) == [], (
         "notebooks/so3-exp-log/so3_exp_log.ipynb is stale: run python grader/make_assignment.py"
     )
+
+
+def test_staleness_check_sees_a_changed_text_or_value() -> None:
+    text = ma.NOTEBOOK.read_text()
+    assert ma.differences(text, text) == []
+    assert ma.differences(text, text.replace("Points:", "Marks:")) != []
+    blob = ma.BLOB.search(text).group(1)
+    values = ma.unpack(blob)
+    nudged = values * (1 + 1e-15) + 0.0  # within rounding: not stale
+    assert ma.differences(text, text.replace(blob, ma.pack(nudged))) == []
+    changed = values + 1e-9
+    assert ma.differences(text, text.replace(blob, ma.pack(changed))) == [
+        "embedded array 0 differs"
+    ]
 
 
 def test_grade_cells_are_per_function_with_points_and_total_stated(source) -> None:
