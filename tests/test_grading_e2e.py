@@ -412,6 +412,13 @@ def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course
     )
     assert message, "the near-pi failure message is missing from the feedback"
     assert "Hint: Near pi, dividing by 2 sin(tau) divides two tiny numbers" in message.group(0)
+    endless = html.unescape(
+        (feedback / "endless_log" / ASSIGNMENT / f"{NOTEBOOK}.html").read_text()
+    )
+    assert "log_so3: for generic rotations (angles 0.05 to pi - 0.05) the function did not " in (
+        " ".join(endless.split())
+    )
+    assert "return within 2 s (an endless loop?)" in " ".join(endless.split())
 
 
 def test_students_validate_with_nbgrader(course, tmp_path) -> None:
