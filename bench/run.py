@@ -81,6 +81,12 @@ def _batch(n: int) -> str:
     return f"1e{round(np.log10(n))}" if n >= 1000 and 10 ** round(np.log10(n)) == n else str(n)
 
 
+def _micro(seconds: float) -> str:
+    """Microseconds, four significant digits, without an exponent."""
+    us = seconds * 1e6
+    return f"{us:.0f}" if us >= 1000 else f"{us:.4g}"
+
+
 def _goal(ratio: float, goal: float) -> str:
     return f">= {goal:.1f}: {'met' if ratio >= goal else 'NOT met'}"
 
@@ -95,8 +101,8 @@ def speed_table(results: list[numerics.Speed], allocation: float) -> list[str]:
             [
                 r.function,
                 _batch(r.batch),
-                f"{r.ours * 1e6:.4g}",
-                f"{r.scipy * 1e6:.4g}",
+                _micro(r.ours),
+                _micro(r.scipy),
                 f"{r.batch / r.ours:.3g}",
                 f"{r.batch / r.scipy:.3g}",
                 f"{r.ratio:.2f}",
@@ -124,7 +130,7 @@ def speed_table(results: list[numerics.Speed], allocation: float) -> list[str]:
         ),
         "",
         f"Allocating and writing once the ({_batch(results[-1].batch)}, 3, 3) output array alone "
-        f"takes {allocation * 1e6:.4g} µs (median), part of every exp call above at that size.",
+        f"takes {_micro(allocation)} µs (median), part of every exp call above at that size.",
     ]
 
 
