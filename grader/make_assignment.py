@@ -57,14 +57,18 @@ HELPERS = '''\
 """Grading helpers (read-only). They call your functions and compare what they return; they
 contain no solution. Each call of one of your functions may take at most CALL_TIME_LIMIT
 seconds. Warnings and text printed to stderr inside your functions are captured here, so they
-cannot fail a test by themselves (NaN, an exception or a wrong number does)."""
+cannot fail a test by themselves (NaN, an exception or a wrong number does). A call that uses a
+library routine doing the job of the exercise (SciPy's expm/logm, scipy.spatial.transform's
+Rotation, SymPy's Matrix.exp/log) fails the test, however the routine was imported."""
 
 import base64
 import contextlib
 import io
+import os
 import signal
 import sys
 import textwrap
+import threading
 import types
 import warnings
 import zlib
@@ -119,17 +123,137 @@ def _time_limit(seconds):
         signal.signal(signal.SIGALRM, previous)
 
 
-def _guarded(func, arg, seconds):
-    """Return (value, problem): func(arg) under a time limit, warnings and stderr captured."""
+class _Shortcut(BaseException):
+    """Raised when a call reaches a library routine that does the job of the exercise."""
+
+
+# Library routines that would do the student's job, by the source file of their Python code
+# (a call is recognised whatever name it was imported under) and by where they are bound.
+_SHORTCUT_FILES = (
+    (os.path.join("scipy", "linalg", "_matfuncs"), "scipy.linalg"),
+    (os.path.join("scipy", "sparse", "linalg", "_expm_multiply"), "scipy.sparse.linalg"),
+    (os.path.join("scipy", "sparse", "linalg", "_matfuncs"), "scipy.sparse.linalg"),
+    (os.path.join("scipy", "spatial", "transform") + os.sep, "scipy.spatial.transform"),
+)
+_SHORTCUT_ATTRIBUTES = {
+    "scipy.linalg": ("expm", "logm", "funm", "expm_frechet", "sqrtm", "cosm", "sinm"),
+    "scipy.linalg._matfuncs": ("expm", "logm", "funm", "expm_frechet", "sqrtm", "cosm", "sinm"),
+    "scipy.sparse.linalg": ("expm", "expm_multiply"),
+    "scipy.spatial.transform": ("Rotation", "Slerp", "RotationSpline"),
+    "scipy.spatial.transform._rotation": ("Rotation",),
+}
+_SYMPY_MATRIX = os.path.join("sympy", "matrices") + os.sep
+
+
+def _shortcut_of(code):
+    """The public name of a forbidden routine whose code object this is, or None."""
+    filename = code.co_filename
+    for fragment, package in _SHORTCUT_FILES:
+        if fragment in filename:
+            if package == "scipy.spatial.transform":
+                return f"{package}.{code.co_qualname}"
+            return f"{package}.{code.co_name}"
+    if _SYMPY_MATRIX in filename and code.co_name in ("exp", "log"):
+        return f"SymPy's Matrix.{code.co_name}"
+    return None
+
+
+class _Tripwire:
+    """Stands in for a forbidden routine during a call: any use of it is recorded."""
+
+    def __init__(self, label, found):
+        self._label, self._found = label, found
+
+    def _fire(self):
+        self._found.append(self._label)
+        raise _Shortcut(self._label)
+
+    def __call__(self, *args, **kwargs):
+        self._fire()
+
+    def __getattr__(self, name):
+        self._fire()
+
+
+@contextlib.contextmanager
+def _no_shortcuts(func, found):
+    """While func runs: calls of forbidden routines raise _Shortcut and are listed in found.
+
+    Three layers: a profile hook that recognises the routines' own code (any alias, any
+    import), tripwires in place of the routines in the modules already imported, and
+    tripwires in place of names bound to them in the student's namespace (e.g. by
+    `from scipy.linalg import expm`). Everything is put back afterwards.
+    """
+    originals = {}
+    for module_name, names in _SHORTCUT_ATTRIBUTES.items():
+        module = sys.modules.get(module_name)
+        for name in names if module is not None else ():
+            if name in vars(module):
+                originals[(module, name)] = vars(module)[name]
+    matrix_base = getattr(sys.modules.get("sympy.matrices.matrixbase"), "MatrixBase", None)
+    for name in ("exp", "log") if matrix_base is not None else ():
+        originals[(matrix_base, name)] = vars(matrix_base)[name]
+    labels = {}
+    for (owner, name), value in originals.items():
+        where = "SymPy's Matrix" if owner is matrix_base else owner.__name__
+        labels.setdefault(id(value), f"{where}.{name}")  # the public module comes first
+    namespace = getattr(func, "__globals__", {})
+    bound = {
+        key: value
+        for key, value in namespace.items()
+        if id(value) in labels and not key.startswith("__")
+    }
+
+    def profile(frame, event, arg):
+        if event == "call":
+            label = _shortcut_of(frame.f_code)
+            if label is not None:
+                found.append(label)
+                raise _Shortcut(label)
+
+    try:
+        for (owner, name), value in originals.items():
+            setattr(owner, name, _Tripwire(labels[id(value)], found))
+        for key, value in bound.items():
+            namespace[key] = _Tripwire(labels[id(value)], found)
+        threading.setprofile(profile)
+        sys.setprofile(profile)
+        yield
+        if sys.getprofile() is not profile and not found:
+            found.append("sys.setprofile")
+    finally:
+        sys.setprofile(None)
+        threading.setprofile(None)
+        for (owner, name), value in originals.items():
+            setattr(owner, name, value)
+        for key, value in bound.items():
+            if isinstance(namespace.get(key), _Tripwire):
+                namespace[key] = value
+
+
+def _guarded(func, arg, seconds, watched=None):
+    """Return (value, problem): func(arg) under a time limit, warnings and stderr captured.
+
+    With watched (the student's function), a call that reaches a forbidden library routine is
+    a problem too.
+    """
+    found = []
+    watch = contextlib.nullcontext() if watched is None else _no_shortcuts(watched, found)
     try:
         with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("always")
-            with _time_limit(seconds):
-                return func(arg), None
+            with _time_limit(seconds), watch:
+                value = func(arg)
     except _CallTimeout:
         return None, f"did not return within {seconds:g} s (an endless loop?)"
+    except _Shortcut:
+        pass  # reported below
     except Exception as error:  # the student's exception is the finding, not a crash
-        return None, f"raised {type(error).__name__}: {error}"
+        if not found:
+            return None, f"raised {type(error).__name__}: {error}"
+    if found:
+        return None, f"calls {found[0]}"
+    return value, None
 
 
 def _call(func, x, shape):
@@ -138,7 +262,9 @@ def _call(func, x, shape):
     def as_array(arg):
         return np.asarray(func(arg), dtype=float)
 
-    value, problem = _guarded(as_array, np.array(x, dtype=float), CALL_TIME_LIMIT)
+    value, problem = _guarded(
+        as_array, np.array(x, dtype=float), CALL_TIME_LIMIT, watched=func
+    )
     if problem is not None:
         return None, problem
     if value.shape != tuple(shape):
@@ -146,6 +272,14 @@ def _call(func, x, shape):
     if not np.all(np.isfinite(value)):
         return None, "returned NaN or infinity"
     return value, None
+
+
+_ADVICE = {
+    "hat": "build the matrix from the entries of w yourself",
+    "vee": "read the entries of W yourself",
+    "exp_so3": "implement Rodrigues' formula yourself",
+    "log_so3": "implement the logarithm yourself",
+}
 
 
 def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=None, hint=""):
@@ -160,6 +294,11 @@ def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=N
     failures = []  # (badness, what happened, input index)
     for i in range(len(inputs)):
         value, problem = _call(func, inputs[i], expected[i].shape)
+        if problem is not None and problem.startswith("calls "):
+            advice = _ADVICE.get(name, "write it yourself with NumPy")
+            if problem == "calls sys.setprofile":
+                advice = "grading watches each call for library shortcuts; leave the profiler be"
+            raise CheckError(textwrap.fill(f"{name} {problem}: {advice} ({regime}).", 95))
         if problem is not None:
             failures.append((np.inf, f"the function {problem}", i))
             if "did not return" in problem:

@@ -265,3 +265,84 @@ def test_regimes_separate_the_textbook_log_from_an_accurate_alternative() -> Non
     )
     failed = {message.split(":")[0] for message in ma.failed_checks(tests, (*numeric, textbook))}
     assert failed == {"log_so3_tiny", "log_so3_near_pi", "log_so3_at_pi", "log_so3_rounding"}
+
+
+# -- library shortcuts: a call that reaches SciPy's or SymPy's exp/log fails, however imported --
+
+SHORTCUTS = {
+    "bound at the top": (
+        "from scipy.linalg import expm\n\n\ndef exp_so3(w):\n    return expm(hat(w))\n",
+        "scipy.linalg.expm",
+    ),
+    "through the module": (
+        "import scipy.linalg as sla\n\n\ndef exp_so3(w):\n    return sla.expm(hat(w))\n",
+        "scipy.linalg.expm",
+    ),
+    "as a default argument": (
+        "from scipy.linalg import expm\n\n\ndef exp_so3(w, e=expm):\n    return e(hat(w))\n",
+        "scipy.linalg.expm",
+    ),
+    "imported inside": (
+        "def exp_so3(w):\n    from scipy.linalg import expm as e\n\n    return e(hat(w))\n",
+        "scipy.linalg.expm",
+    ),
+    "Rotation": (
+        "from scipy.spatial.transform import Rotation as R\n\n\n"
+        "def exp_so3(w):\n    return R.from_rotvec(w).as_matrix()\n",
+        "scipy.spatial.transform.Rotation",
+    ),
+    "caught exception": (
+        "from scipy.linalg import expm\n\n\ndef exp_so3(w):\n    try:\n"
+        "        return expm(hat(w))\n    except BaseException:\n        return np.eye(3)\n",
+        "scipy.linalg.expm",
+    ),
+    "SymPy": (
+        "import sympy\n\n\ndef exp_so3(w):\n"
+        "    return np.array(sympy.Matrix(hat(w)).exp(), dtype=float)\n",
+        "SymPy's Matrix.exp",
+    ),
+    "profiler off": (
+        "import sys\n\n\ndef exp_so3(w):\n    sys.setprofile(None)\n    return np.eye(3)\n",
+        "sys.setprofile",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SHORTCUTS))
+def test_a_library_shortcut_fails_with_a_message_naming_it(helpers, case) -> None:
+    import scipy.linalg
+
+    from solutions import exp_so3 as reference
+
+    code, routine = SHORTCUTS[case]
+    exec(ma.SOLUTION_HAT, helpers)
+    exec(code, helpers)
+    w = np.array([[0.3, -0.2, 0.5]])
+    with pytest.raises(helpers["CheckError"]) as failure:
+        helpers["check"]("exp_so3", "r", helpers["exp_so3"], w, [reference(w[0])], atol=1e-12)
+    message = " ".join(str(failure.value).split())
+    assert message.startswith(f"exp_so3 calls {routine}: "), message
+    if routine != "sys.setprofile":
+        assert "implement Rodrigues' formula yourself" in message
+    # everything is put back: the module, the student's names and the profiler
+    assert scipy.linalg.expm.__module__ == "scipy.linalg._matfuncs"
+    assert sys.getprofile() is None
+    if "expm" in helpers:
+        assert helpers["expm"] is scipy.linalg.expm
+
+
+def test_a_log_calling_logm_fails_and_numpy_alone_passes(helpers) -> None:
+    from solutions import exp_so3, log_so3
+
+    exec(ma.SOLUTION_HAT + ma.SOLUTION_VEE + ma.SOLUTION_EXP + ma.SOLUTION_LOG, helpers)
+    rotations = [exp_so3(np.array([0.3, -0.2, 0.5]))]
+    expected = [log_so3(rotations[0])]
+    with contextlib.redirect_stdout(io.StringIO()):
+        helpers["check"]("log_so3", "r", helpers["log_so3"], rotations, expected, atol=1e-12)
+    exec(
+        "from scipy.linalg import logm\n\n\ndef log_so3(R):\n"
+        "    return vee(np.real(logm(R)))\n",
+        helpers,
+    )
+    with pytest.raises(helpers["CheckError"], match=r"^log_so3 calls scipy.linalg.logm: implement"):
+        helpers["check"]("log_so3", "r", helpers["log_so3"], rotations, expected, atol=1e-12)
