@@ -340,8 +340,7 @@ def test_a_log_calling_logm_fails_and_numpy_alone_passes(helpers) -> None:
     with contextlib.redirect_stdout(io.StringIO()):
         helpers["check"]("log_so3", "r", helpers["log_so3"], rotations, expected, atol=1e-12)
     exec(
-        "from scipy.linalg import logm\n\n\ndef log_so3(R):\n"
-        "    return vee(np.real(logm(R)))\n",
+        "from scipy.linalg import logm\n\n\ndef log_so3(R):\n    return vee(np.real(logm(R)))\n",
         helpers,
     )
     with pytest.raises(helpers["CheckError"], match=r"^log_so3 calls scipy.linalg.logm: implement"):
