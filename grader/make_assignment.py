@@ -62,7 +62,9 @@ library routine doing the job of the exercise (SciPy's expm/logm, scipy.spatial.
 Rotation, SymPy's Matrix.exp/log) fails the test, however the routine was imported."""
 
 import base64
+import binascii
 import contextlib
+import gc
 import io
 import os
 import signal
@@ -98,6 +100,23 @@ def unpack(text):
     """base64 text of a zlib-compressed .npy file -> float64 array."""
     raw = zlib.decompress(base64.b64decode(text))
     return np.load(io.BytesIO(raw), allow_pickle=False)
+
+
+class _Sealed:
+    """Expected values that check opens only after the calls of the student's function."""
+
+    __slots__ = ("_text",)
+
+    def __init__(self, text):
+        self._text = text
+
+    def open(self):
+        return unpack(self._text)
+
+
+def sealed(text):
+    """Packed expected values (as for unpack), opened by check after the calls."""
+    return _Sealed(text)
 
 
 def _show(x):
@@ -143,6 +162,17 @@ _SHORTCUT_ATTRIBUTES = {
     "scipy.spatial.transform._rotation": ("Rotation",),
 }
 _SYMPY_MATRIX = os.path.join("sympy", "matrices") + os.sep
+# What a function would need to read the expected values or the test's own variables.
+_DATA_READERS = (
+    zlib.decompress,
+    zlib.decompressobj,
+    binascii.a2b_base64,
+    sys._getframe,
+    sys._current_frames,
+    gc.get_objects,
+    gc.get_referrers,
+    gc.get_referents,
+)
 
 
 def _shortcut_of(code):
@@ -165,7 +195,7 @@ class _Tripwire:
         self._label, self._found = label, found
 
     def _fire(self):
-        self._found.append(self._label)
+        self._found.append(f"calls {self._label}")
         raise _Shortcut(self._label)
 
     def __call__(self, *args, **kwargs):
@@ -208,8 +238,11 @@ def _no_shortcuts(func, found):
         if event == "call":
             label = _shortcut_of(frame.f_code)
             if label is not None:
-                found.append(label)
+                found.append(f"calls {label}")
                 raise _Shortcut(label)
+        elif event == "c_call" and any(arg is reader for reader in _DATA_READERS):
+            found.append(f"reads grading data ({arg.__module__}.{arg.__name__})")
+            raise _Shortcut(arg.__name__)
 
     try:
         for (owner, name), value in originals.items():
@@ -220,7 +253,7 @@ def _no_shortcuts(func, found):
         sys.setprofile(profile)
         yield
         if sys.getprofile() is not profile and not found:
-            found.append("sys.setprofile")
+            found.append("calls sys.setprofile")
     finally:
         sys.setprofile(None)
         threading.setprofile(None)
@@ -231,6 +264,11 @@ def _no_shortcuts(func, found):
                 namespace[key] = value
 
 
+# Python threads that run when this cell runs (the kernel's own); a thread started later by
+# student code could read the test's data while a graded call waits.
+_KERNEL_THREADS = frozenset(sys._current_frames())
+
+
 def _guarded(func, arg, seconds, watched=None):
     """Return (value, problem): func(arg) under a time limit, warnings and stderr captured.
 
@@ -239,6 +277,9 @@ def _guarded(func, arg, seconds, watched=None):
     """
     found = []
     watch = contextlib.nullcontext() if watched is None else _no_shortcuts(watched, found)
+    own = {threading.get_ident()}
+    if watched is not None and set(sys._current_frames()) - _KERNEL_THREADS - own:
+        return None, "runs while a thread started by the notebook runs (it could read the tests)"
     try:
         with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("always")
@@ -252,12 +293,12 @@ def _guarded(func, arg, seconds, watched=None):
         if not found:
             return None, f"raised {type(error).__name__}: {error}"
     if found:
-        return None, f"calls {found[0]}"
+        return None, found[0]
     return value, None
 
 
-def _call(func, x, shape):
-    """Return (value, problem): func(x) as a float array of the given shape, or what went wrong."""
+def _call(func, x):
+    """Return (value, problem): func(x) as a finite float array, or what went wrong."""
 
     def as_array(arg):
         return np.asarray(func(arg), dtype=float)
@@ -267,8 +308,6 @@ def _call(func, x, shape):
     )
     if problem is not None:
         return None, problem
-    if value.shape != tuple(shape):
-        return None, f"returned an array of shape {value.shape} (expected {tuple(shape)})"
     if not np.all(np.isfinite(value)):
         return None, "returned NaN or infinity"
     return value, None
@@ -287,22 +326,28 @@ def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=N
 
     An input passes when max |func(x) - expected| <= atol + rtol * max |expected| (with
     either_sign[i] true, -expected is accepted too). The message of a failure names the
-    function, the regime, the worst input and the size of the error.
+    function, the regime, the worst input and the size of the error. expected may be sealed
+    (see sealed): it is opened only after every call of func has returned.
     """
     inputs = np.asarray(inputs, dtype=float)
-    expected = np.asarray(expected, dtype=float)
-    failures = []  # (badness, what happened, input index)
+    results = []  # (value, problem) per input, in order
     for i in range(len(inputs)):
-        value, problem = _call(func, inputs[i], expected[i].shape)
-        if problem is not None and problem.startswith("calls "):
+        value, problem = _call(func, inputs[i])
+        if problem is not None and problem.startswith(("calls ", "reads ", "runs while")):
             advice = _ADVICE.get(name, "write it yourself with NumPy")
-            if problem == "calls sys.setprofile":
-                advice = "grading watches each call for library shortcuts; leave the profiler be"
+            if not problem.startswith("calls ") or problem == "calls sys.setprofile":
+                advice = "a graded function may not look at the grading data or the profiler"
             raise CheckError(textwrap.fill(f"{name} {problem}: {advice} ({regime}).", 95))
+        results.append((value, problem))
+        if problem is not None and "did not return" in problem:
+            break  # one endless loop is enough; do not wait for every input
+    expected = np.asarray(expected.open() if isinstance(expected, _Sealed) else expected, float)
+    failures = []  # (badness, what happened, input index)
+    for i, (value, problem) in enumerate(results):
+        if problem is None and value.shape != expected[i].shape:
+            problem = f"returned an array of shape {value.shape} (expected {expected[i].shape})"
         if problem is not None:
             failures.append((np.inf, f"the function {problem}", i))
-            if "did not return" in problem:
-                break  # one endless loop is enough; do not wait for every input
             continue
         error = np.max(np.abs(value - expected[i]))
         if either_sign is not None and either_sign[i]:
@@ -342,7 +387,7 @@ def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
 # The graded cells call these through the module so3_grading, so that a function of yours that
 # happens to be called check or unpack does not change how you are graded.
 sys.modules["so3_grading"] = types.SimpleNamespace(
-    check=check, check_verdicts=check_verdicts, unpack=unpack, sp=sp
+    check=check, check_verdicts=check_verdicts, unpack=unpack, sealed=sealed, sp=sp
 )
 '''
 
@@ -584,7 +629,7 @@ class HiddenTest:
             repr(self.regime),
             self.function,
             f'grading.unpack("{pack(self.inputs)}")',
-            f'grading.unpack("{pack(self.expected)}")',
+            f'grading.sealed("{pack(self.expected)}")',
             f"atol={self.atol!r}",
         ]
         if self.rtol:
@@ -1086,7 +1131,7 @@ def generate() -> nbformat.NotebookNode:
     return build_notebook(tests)
 
 
-BLOB = re.compile(r'unpack\(\\?"([A-Za-z0-9+/=]+)\\?"\)')  # in cell text or in JSON
+BLOB = re.compile(r'(?:unpack|sealed)\(\\?"([A-Za-z0-9+/=]+)\\?"\)')  # in cell text or JSON
 
 
 def differences(committed: str, generated: str, rtol: float = 1e-12) -> list[str]:
@@ -1098,7 +1143,7 @@ def differences(committed: str, generated: str, rtol: float = 1e-12) -> list[str
     """
     if committed == generated:
         return []
-    if BLOB.sub("unpack(...)", committed) != BLOB.sub("unpack(...)", generated):
+    if BLOB.sub("blob(...)", committed) != BLOB.sub("blob(...)", generated):
         return ["the notebooks differ outside the embedded arrays"]
     found = []
     for k, (a, b) in enumerate(zip(BLOB.findall(committed), BLOB.findall(generated), strict=True)):

@@ -24,7 +24,7 @@ import make_assignment as ma  # noqa: E402
 
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3")
 GRADED = (*FUNCTIONS, "verify_lemma")
-BLOB = re.compile(r'unpack\("([A-Za-z0-9+/=]+)"\)')
+BLOB = re.compile(r'(?:unpack|sealed)\("([A-Za-z0-9+/=]+)"\)')
 
 
 @pytest.fixture(scope="module")
@@ -345,3 +345,54 @@ def test_a_log_calling_logm_fails_and_numpy_alone_passes(helpers) -> None:
     )
     with pytest.raises(helpers["CheckError"], match=r"^log_so3 calls scipy.linalg.logm: implement"):
         helpers["check"]("log_so3", "r", helpers["log_so3"], rotations, expected, atol=1e-12)
+
+
+def test_expected_values_are_sealed_during_the_calls_and_decoding_them_fails(helpers) -> None:
+    """A function that walks up to the test's frame finds only the sealed text; decoding it
+    during the call (zlib, base64, frames) fails the check."""
+    values = np.array([[1.0, 2.0]])
+    sealed = helpers["sealed"](ma.pack(2 * values))
+    seen = {}
+
+    def peek(x):
+        frame = None
+        try:
+            raise RuntimeError
+        except RuntimeError as error:
+            frame = error.__traceback__.tb_frame
+        while frame is not None:
+            seen.update({k: type(v).__name__ for k, v in frame.f_locals.items() if k == "expected"})
+            frame = frame.f_back
+        return 2 * x
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        helpers["check"]("f", "r", peek, values, sealed, atol=0)
+    assert seen == {"expected": "_Sealed"}
+
+    def decode(x):
+        return ma.unpack(ma.pack(x))  # any zlib/base64 decoding during the call
+
+    with pytest.raises(helpers["CheckError"], match=r"^f reads grading data \((binascii|zlib)\."):
+        helpers["check"]("f", "r", decode, values, sealed, atol=0)
+
+    def frames(x):
+        return sys._getframe(2).f_locals.get("x", x)
+
+    with pytest.raises(helpers["CheckError"], match=r"^f reads grading data \(sys\._getframe\)"):
+        helpers["check"]("f", "r", frames, values, sealed, atol=0)
+
+
+def test_a_thread_of_the_notebook_running_during_a_call_fails_the_check(helpers) -> None:
+    import threading
+
+    stop = threading.Event()
+    spy = threading.Thread(target=stop.wait, daemon=True)
+    spy.start()
+    try:
+        with pytest.raises(helpers["CheckError"], match="a thread started by the notebook"):
+            helpers["check"]("f", "r", lambda x: x, [[1.0]], [[1.0]], atol=0)
+    finally:
+        stop.set()
+        spy.join()
+    with contextlib.redirect_stdout(io.StringIO()):
+        helpers["check"]("f", "r", lambda x: x, [[1.0]], [[1.0]], atol=0)
