@@ -10,22 +10,30 @@ The configuration (folders, gradebook URL, kernel, timeouts) is read from
 kernel or kernel manager (for instance a sandbox) is set there alone. ``autograde`` grades one
 student per call of nbgrader's autograder, so a broken submission costs only itself; it prints a
 line per student and, at the end, every submission that could not be graded (exit status 1 if
-there is one).
+there is one). Before grading it backs up an SQLite gradebook (``grader/backups/``); for each
+student it names tampering with read-only or test cells, faults (kernel death, time-outs, cut
+output, errors outside the tests) and library shortcuts, and writes all of it to
+``grader/reports/autograde-<assignment>.json`` and ``.txt`` (rewritten after every student).
+``--student NAME`` (repeatable) grades only those students.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import logging
 import os
 import re
 import shutil
+import sqlite3
 import sys
 import time
 import warnings
+from datetime import UTC, datetime
 from pathlib import Path
 
+import nbformat
 from nbgrader.api import Gradebook, MissingEntry
 from nbgrader.apps.api import NbGraderAPI
 from nbgrader.coursedir import CourseDirectory
@@ -35,8 +43,15 @@ from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
 GRADER = Path(__file__).resolve().parent
+if str(GRADER) not in sys.path:
+    sys.path.insert(0, str(GRADER))
+
+import safeguards  # noqa: E402 (next to this file)
+
 DEFAULT_ASSIGNMENT = "so3-exp-log"
 GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
+KEEP_BACKUPS = 20
+SHORTCUT = re.compile(r"^(\w+) calls (\S+?):")
 
 
 def load_config() -> Config:
@@ -101,12 +116,11 @@ class Course:
         print(f"released {assignment} ({points:g} points) into {out.relative_to(self.root)}")
         return 0
 
-    def autograde(self, assignment: str) -> int:
-        """Grade every submission of the assignment, one student at a time."""
+    def autograde(self, assignment: str, only: list[str] | None = None) -> int:
+        """Grade every submission of the assignment (or those of ``only``), one at a time."""
         students = self.submitted_students(assignment)
-        if not students:
-            print(f"no submissions under {self.folder('submitted')}/<student>/{assignment}/")
-            return 0
+        if only:
+            students = [s for s in students if s in only]
         with self.gradebook() as gb:
             try:
                 gb.find_assignment(assignment)
@@ -117,33 +131,196 @@ class Course:
                 )
                 return 1
             known = {student.id for student in gb.students}
+            assignments = {a.name for a in gb.assignments}
+        released = self.folder("release") / assignment
+        if not released.is_dir():
+            print(f"no student version {released}: run `course.py release` first", file=sys.stderr)
+            return 1
+        sandboxed = os.environ.get("SO3_SANDBOX", "1") != "0"
+        print(
+            "sandbox: on (grader/sandbox)"
+            if sandboxed
+            else "sandbox: OFF (SO3_SANDBOX=0): student code runs with your rights",
+            flush=True,
+        )
+        backup = self.backup_gradebook()
+        if backup is not None:
+            print(f"gradebook backed up to {_shown(backup, self.root)}", flush=True)
+        report = {
+            "assignment": assignment,
+            "started": datetime.now(UTC).isoformat(timespec="seconds"),
+            "sandbox": sandboxed,
+            "backup": str(backup) if backup else None,
+            "unknown_assignments": self.unknown_assignments(assignments),
+            "students": {},
+        }
+        for student, folder in report["unknown_assignments"]:
+            print(f"warning: {student}: folder {folder!r} is not an assignment of the course")
+        if not students:
+            print(f"no submissions under {self.folder('submitted')}/<student>/{assignment}/")
+            self.write_report(report)
+            return 0
         broken: list[tuple[str, str]] = []
         for number, student in enumerate(students, start=1):
             if student not in known:
                 print(f"warning: unknown student {student!r}: adding to the gradebook", flush=True)
+            entry = self.inspect(assignment, student)
             start = time.monotonic()
             result = self.api.autograde(assignment, student, force=True, create=True)
             seconds = time.monotonic() - start
             status = self.status(assignment, student) if result["success"] else UNGRADED
+            entry.update(status=status, seconds=round(seconds, 1))
             prefix = f"[{number}/{len(students)}] {student}:"
             if status == GRADED:
                 with self.gradebook() as gb:
                     submission = gb.find_submission(assignment, student)
                     score, max_score = submission.score, submission.max_score
+                entry.update(
+                    score=score, max_score=max_score, faults=self.faults(assignment, student)
+                )
                 print(
                     f"{prefix} graded, {score:g}/{max_score:g} points ({seconds:.1f} s)", flush=True
                 )
             else:
                 reason = _last_error(result)
+                entry.update(score=None, reason=reason)
                 broken.append((student, reason))
                 print(f"{prefix} COULD NOT BE GRADED ({seconds:.1f} s): {reason}", flush=True)
+            for line in _finding_lines(entry):
+                print(f"    {line}", flush=True)
+            report["students"][student] = entry
+            self.write_report(report)
+        report["finished"] = datetime.now(UTC).isoformat(timespec="seconds")
+        paths = self.write_report(report)
         print(f"graded {len(students) - len(broken)} of {len(students)} submissions")
+        print(f"report: {', '.join(_shown(p, self.root) for p in paths)}")
+        flagged = [s for s, e in report["students"].items() if _finding_lines(e)]
+        if flagged:
+            print(f"{len(flagged)} submission(s) with findings: {', '.join(flagged)}")
         if broken:
             print(f"{len(broken)} submission(s) could not be graded:")
             for student, reason in broken:
                 print(f"  {student}: {reason}")
             return 1
         return 0
+
+    # -- safeguards around autograde -------------------------------------------------------
+
+    def backup_gradebook(self) -> Path | None:
+        """Copy an SQLite gradebook to grader/backups/gradebook-<UTC time>.db (sqlite3 backup
+        API, consistent even while open); keep the newest KEEP_BACKUPS. None for other URLs."""
+        url = self.coursedir.db_url
+        if not url.startswith("sqlite:///"):
+            return None
+        source = Path(url[len("sqlite:///") :])
+        if not source.is_file():
+            return None
+        folder = GRADER / "backups"
+        folder.mkdir(exist_ok=True)
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
+        target = folder / f"gradebook-{stamp}.db"
+        with sqlite3.connect(source) as src, sqlite3.connect(target) as dst:
+            src.backup(dst)
+        src.close()
+        dst.close()
+        for old in sorted(folder.glob("gradebook-*.db"))[:-KEEP_BACKUPS]:
+            old.unlink()
+        return target
+
+    def unknown_assignments(self, assignments: set[str]) -> list[tuple[str, str]]:
+        """(student, folder) for every submitted folder that is not an assignment of the course."""
+        submitted = self.folder("submitted")
+        if not submitted.is_dir():
+            return []
+        return [
+            (student.name, folder.name)
+            for student in sorted(submitted.iterdir())
+            if student.is_dir()
+            for folder in sorted(student.iterdir())
+            if folder.is_dir() and folder.name not in assignments
+        ]
+
+    def inspect(self, assignment: str, student: str) -> dict:
+        """Before grading: problems of the files, tampering with locked cells, suspicious code."""
+        entry: dict = {"problems": [], "tampering": [], "suspicious": []}
+        folder = self.folder("submitted") / student / assignment
+        for name in self.notebook_names(assignment):
+            path = folder / f"{name}.ipynb"
+            if not path.is_file():
+                others = sorted(p.name for p in folder.glob("*.ipynb"))
+                entry["problems"].append(
+                    f"no {path.name} (found: {', '.join(others) or 'no notebook'}): 0 points"
+                )
+                continue
+            try:
+                submitted = nbformat.read(path, as_version=4)
+            except Exception as error:  # any unreadable file is a finding, not a crash
+                entry["problems"].append(f"{path.name} is not a valid notebook: {error}"[:300])
+                continue
+            if not submitted.cells:
+                entry["problems"].append(f"{path.name} has no cells")
+            released = nbformat.read(self.folder("release") / assignment / path.name, 4)
+            prefix = "" if len(self.notebook_names(assignment)) == 1 else f"{name}: "
+            entry["tampering"] += [prefix + t for t in safeguards.tampering(submitted, released)]
+            entry["suspicious"] += [prefix + t for t in safeguards.suspicious(submitted)]
+        return entry
+
+    def faults(self, assignment: str, student: str) -> list[str]:
+        """What went wrong while the notebook ran, read from the autograded notebook."""
+        found = []
+        folder = self.folder("autograded") / student / assignment
+        for name in self.notebook_names(assignment):
+            nb = nbformat.read(folder / f"{name}.ipynb", as_version=4)
+            not_run = 0
+            for index, cell in enumerate(nb.cells):
+                if cell.cell_type != "code":
+                    continue
+                meta = cell.metadata.get("nbgrader", {})
+                label = meta.get("grade_id") or f"cell {index + 1}"
+                for output in cell.outputs:
+                    if output.output_type == "stream" and safeguards.TRUNCATED in output.text:
+                        found.append(f"output of {label} cut (too long)")
+                    if output.output_type != "error":
+                        continue
+                    ename, evalue = output.ename, str(output.evalue)
+                    if ename == safeguards.KERNEL_DIED:
+                        found.append(f"{evalue.replace('this cell', label)}: later cells score 0")
+                    elif ename == safeguards.NOT_RUN:
+                        not_run += 1
+                    elif ename == "CellTimeoutError":
+                        found.append(f"{label} ran past the cell time limit and was interrupted")
+                    elif match := SHORTCUT.match(evalue):
+                        found.append(
+                            f"shortcut in {label}: {match.group(1)} calls {match.group(2)}"
+                        )
+                    elif not meta.get("grade"):
+                        found.append(f"{label} raised {ename}: {evalue}"[:200])
+            if not_run:
+                found.append(f"{not_run} later code cell(s) not run")
+        return found
+
+    def write_report(self, report: dict) -> list[Path]:
+        """grader/reports/autograde-<assignment>.json and .txt."""
+        folder = GRADER / "reports"
+        folder.mkdir(exist_ok=True)
+        base = folder / f"autograde-{report['assignment']}"
+        json_path, text_path = base.with_suffix(".json"), base.with_suffix(".txt")
+        json_path.write_text(json.dumps(report, indent=1) + "\n")
+        lines = [
+            f"autograde {report['assignment']}, started {report['started']}, "
+            f"sandbox {'on' if report['sandbox'] else 'OFF'}",
+        ]
+        for student, folder_name in report["unknown_assignments"]:
+            lines.append(f"{student}: folder {folder_name!r} is not an assignment of the course")
+        for student, entry in report["students"].items():
+            if entry["status"] == GRADED:
+                head = f"{entry['score']:g}/{entry['max_score']:g} points"
+            else:
+                head = f"COULD NOT BE GRADED: {entry.get('reason', '')}"
+            lines.append(f"{student}: {head}")
+            lines += [f"    {line}" for line in _finding_lines(entry, limit=None)]
+        text_path.write_text("\n".join(lines) + "\n")
+        return [json_path, text_path]
 
     def feedback(self, assignment: str) -> int:
         """Feedback HTML for every autograded submission (hidden tests stripped by the config)."""
@@ -257,6 +434,26 @@ def _last_error(result: dict) -> str:
     return errors[0] if errors else "unknown error (see the nbgrader log)"
 
 
+def _finding_lines(entry: dict, limit: int | None = 6) -> list[str]:
+    """The findings of one student as lines: problems, tampering, faults, suspicious code."""
+    lines = [f"problem: {p}" for p in entry.get("problems", [])]
+    tampering = entry.get("tampering", [])
+    shown = tampering if limit is None else tampering[:limit]
+    lines += [f"tampering: {t}" for t in shown]
+    if len(tampering) > len(shown):
+        lines.append(f"tampering: ... and {len(tampering) - len(shown)} more (see the report)")
+    lines += [f"fault: {f}" for f in entry.get("faults", [])]
+    lines += [f"suspicious: {s}" for s in entry.get("suspicious", [])]
+    return lines
+
+
+def _shown(path: Path, root: Path) -> str:
+    try:
+        return str(path.relative_to(root))
+    except ValueError:
+        return str(path)
+
+
 def _put_own_scripts_on_path() -> None:
     """nbgrader's gradebook runs the ``alembic`` command: find it next to this interpreter."""
     scripts = str(Path(sys.executable).parent)
@@ -273,6 +470,9 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help=f"assignment name (default {DEFAULT_ASSIGNMENT}; for grades: every assignment)",
     )
+    parser.add_argument(
+        "--student", action="append", help="autograde: only this student (repeatable)"
+    )
     args = parser.parse_args(argv)
     _put_own_scripts_on_path()
     warnings.filterwarnings("ignore", category=SAWarning)  # nbgrader's, on a failed submission
@@ -280,6 +480,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "grades":
         return course.grades(args.assignment)
     assignment = args.assignment or DEFAULT_ASSIGNMENT
+    if args.command == "autograde":
+        return course.autograde(assignment, args.student)
     return getattr(course, args.command)(assignment)
 
 

@@ -384,10 +384,38 @@ def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
     print(f"{name}: {regime}: all {len(cases)} verdicts right.")
 
 
+def _private_copy(namespace):
+    """The helpers, rebound to a private copy of this cell's names: a name of yours (np, check,
+    unpack, ...) defined later does not change what the graded cells call."""
+    private = dict(namespace)
+
+    def rebind(func):
+        if isinstance(func, types.FunctionType) and func.__globals__ is namespace:
+            copy = types.FunctionType(
+                func.__code__, private, func.__name__, func.__defaults__, func.__closure__
+            )
+            copy.__kwdefaults__ = func.__kwdefaults__
+            return copy
+        wrapped = getattr(func, "__wrapped__", None)  # contextlib.contextmanager
+        if isinstance(wrapped, types.FunctionType) and wrapped.__globals__ is namespace:
+            return contextlib.contextmanager(rebind(wrapped))
+        return func
+
+    for key, value in namespace.items():
+        if isinstance(value, type) and value.__module__ == namespace.get("__name__"):
+            for attr, member in list(vars(value).items()):
+                if isinstance(member, types.FunctionType):
+                    setattr(value, attr, rebind(member))
+        else:
+            private[key] = rebind(value)
+    return private
+
+
 # The graded cells call these through the module so3_grading, so that a function of yours that
 # happens to be called check or unpack does not change how you are graded.
+_private = _private_copy(globals())
 sys.modules["so3_grading"] = types.SimpleNamespace(
-    check=check, check_verdicts=check_verdicts, unpack=unpack, sealed=sealed, sp=sp
+    **{key: _private[key] for key in ("check", "check_verdicts", "unpack", "sealed")}, sp=sp
 )
 '''
 

@@ -9,18 +9,38 @@ course root is the repository root, so paths below are relative to it. Environme
   kernel named in the source notebook, ``python3``). A sandboxed kernel is plugged in here, or by
   setting ``Execute.kernel_manager_class`` / ``KernelManager`` options below.
 - ``SO3_CELL_TIMEOUT``: seconds one cell may run while grading (default 60).
+- ``SO3_SANDBOX``: every submission runs in the sandboxed kernel of ``sandbox/`` unless this is
+  ``0`` (for debugging only: then student code runs with the grader's rights).
+- ``SO3_MAX_OUTPUT``: characters of output kept per cell while grading (default 100000).
 """
 
 import os
+import sys
 from pathlib import Path
 
-from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
-from nbgrader.preprocessors import ClearHiddenTests, GetGrades
+from nbconvert.preprocessors import ClearMetadataPreprocessor, CSSHTMLHeaderPreprocessor
+from nbgrader.preprocessors import (
+    AssignLatePenalties,
+    CheckCellMetadata,
+    ClearHiddenTests,
+    ClearOutput,
+    DeduplicateIds,
+    GetGrades,
+    IgnorePattern,
+    LimitOutput,
+    OverwriteCells,
+    OverwriteKernelspec,
+    SaveAutoGrades,
+)
 
 c = get_config()  # noqa: F821 (provided by traitlets when it loads this file)
 
 GRADER = Path(__file__).resolve().parent
 ROOT = GRADER.parent
+if str(GRADER) not in sys.path:
+    sys.path.insert(0, str(GRADER))
+
+from safeguards import FeedbackOutputs, RestoreCells, SafeExecute  # noqa: E402 (found through the path above)
 
 c.CourseDirectory.root = str(ROOT)
 c.CourseDirectory.course_id = "so3-exp-log-course"
@@ -46,12 +66,46 @@ c.Execute.startup_timeout = 120
 if os.environ.get("SO3_KERNEL_NAME"):
     c.Execute.kernel_name = os.environ["SO3_KERNEL_NAME"]
 
+# Broken and hostile submissions (see safeguards.py): before grading, missing released cells are
+# put back and known cells get their released metadata (RestoreCells), then nbgrader restores
+# the instructor's source of every locked cell from the gradebook (OverwriteCells). Execution
+# never credits a cell after the kernel died and keeps at most SO3_MAX_OUTPUT characters of
+# output per cell (SafeExecute), then at most 1000 lines (nbgrader's LimitOutput).
+c.Autograde.sanitize_preprocessors = [
+    ClearOutput,
+    DeduplicateIds,
+    OverwriteKernelspec,
+    RestoreCells,
+    OverwriteCells,
+    CheckCellMetadata,
+]
+c.Autograde.autograde_preprocessors = [
+    SafeExecute,
+    IgnorePattern,
+    ClearMetadataPreprocessor,
+    LimitOutput,
+    SaveAutoGrades,
+    AssignLatePenalties,
+    CheckCellMetadata,
+]
+c.RestoreCells.release_directory = str(ROOT / "grader" / "release")
+c.SafeExecute.max_output_bytes = int(os.environ.get("SO3_MAX_OUTPUT", "100000"))
+c.LimitOutput.max_lines = 1000
+
 # Feedback shows the student's code and the messages of the tests, never the hidden tests
 # (nbgrader's default feedback keeps them): strip them before the HTML is written.
-c.GenerateFeedback.preprocessors = [ClearHiddenTests, GetGrades, CSSHTMLHeaderPreprocessor]
+# Outputs are cut to what the grader wrote (FeedbackOutputs): a submission's own prints could
+# quote the hidden tests, which run in its kernel.
+c.GenerateFeedback.preprocessors = [
+    ClearHiddenTests,
+    FeedbackOutputs,
+    GetGrades,
+    CSSHTMLHeaderPreprocessor,
+]
 
-# The grading sandbox (grader/sandbox/, see its README): with SO3_SANDBOX=1 every submission runs
-# in the sandboxed kernel (no network, no view of the course folders, resource limits).
+# The grading sandbox (grader/sandbox/, see its README): every submission runs in the sandboxed
+# kernel (no network, no view of the course folders, resource limits). SO3_SANDBOX=0 switches it
+# off, for debugging only.
 SANDBOX_CONFIG = GRADER / "sandbox" / "nbgrader_config.py"
-if os.environ.get("SO3_SANDBOX") == "1":
+if os.environ.get("SO3_SANDBOX", "1") != "0":
     load_subconfig(str(SANDBOX_CONFIG))  # noqa: F821 (provided by traitlets)

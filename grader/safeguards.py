@@ -274,3 +274,46 @@ class SafeExecute(Execute):
             note = f"{TRUNCATED} more than {cap} characters in this cell]\n"
             outs.append(new_output("stream", name="stderr", text=note))
         return None
+
+
+PASS_LINE = re.compile(r"^\w+: .+: all \d+ (inputs pass|verdicts right)\.$")
+GRADER_ERRORS = (KERNEL_DIED, NOT_RUN, "CellTimeoutError")
+
+
+def _without_student_text(message: str) -> str:
+    """A CheckError message without the text of the student's own exception."""
+    message = re.sub(r"raised (\w+):.*(?= \(\d+ of \d+ inputs fail\)\.)", r"raised \1", message)
+    return re.sub(r"raised (\w+):.*(?=\.\nHint: )", r"raised \1", message, flags=re.S)
+
+
+class FeedbackOutputs(NbGraderPreprocessor):
+    """Feedback keeps only what the grader wrote: the pass lines and failure messages of the
+    test cells, the grader's own errors, and the names of other exceptions.
+
+    Everything a submission prints or displays, and the text and traceback of its exceptions,
+    is dropped: it could quote the hidden tests (which run in the same kernel) or their
+    expected values. The autograded notebook, for instructors, keeps every output.
+    """
+
+    def preprocess_cell(self, cell, resources, index):
+        if cell.cell_type != "code":
+            return cell, resources
+        kept = []
+        for output in cell.get("outputs", []):
+            if output.output_type == "stream" and is_grade(cell) and output.name == "stdout":
+                lines = [line for line in output.text.splitlines() if PASS_LINE.match(line)]
+                if lines:
+                    kept.append(new_output("stream", name="stdout", text="\n".join(lines) + "\n"))
+            elif output.output_type == "error":
+                ename, evalue = str(output.ename), str(output.evalue)
+                if ename == "CheckError" and is_grade(cell):
+                    evalue = _without_student_text(evalue)
+                elif ename in GRADER_ERRORS:
+                    pass
+                elif ename == "NameError" and re.fullmatch(r"name '\w+' is not defined", evalue):
+                    pass
+                else:
+                    evalue = "(details are not shown in the feedback)"
+                kept.append(_error(ename, evalue))
+        cell.outputs = kept
+        return cell, resources

@@ -121,9 +121,29 @@ def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
     }
 
 
+GENERATED = shutil.ignore_patterns(
+    "__pycache__",
+    "gradebook.db*",
+    "release",
+    "submitted",
+    "autograded",
+    "feedback",
+    "solution",
+    "grades*.csv",
+    "backups",
+    "reports",
+)
+
+
+def copy_grader(root: Path) -> None:
+    """The instructor tooling (scripts, configuration, sandbox) without anything generated."""
+    shutil.copytree(ROOT / "grader", root / "grader", ignore=GENERATED)
+
+
 def run(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     env.pop("SO3_GRADEBOOK_URL", None)
+    env.pop("SO3_SANDBOX", None)  # the default: every submission runs in the sandbox
     result = subprocess.run(
         [PY, *args], cwd=cwd, capture_output=True, text=True, timeout=600, env=env
     )
@@ -136,9 +156,7 @@ def run(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedProces
 def course(tmp_path_factory) -> dict:
     """A copy of the course, released, with every submission graded, fed back and exported."""
     tmp = tmp_path_factory.mktemp("course")
-    (tmp / "grader").mkdir()
-    for name in ("nbgrader_config.py", "course.py", "make_assignment.py"):
-        shutil.copy(ROOT / "grader" / name, tmp / "grader" / name)
+    copy_grader(tmp)
     shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp / "notebooks" / ASSIGNMENT)
 
     release = run("grader/course.py", "release", cwd=tmp)
@@ -171,6 +189,12 @@ def course(tmp_path_factory) -> dict:
     submit(
         "noisy_but_right", {"exp_so3_answer": EXP_NOISY, "log_so3_answer": noisy_log(log_answer)}
     )
+    # a submission that can tell whether it sees the course folder: in the sandbox it cannot
+    snoop = (
+        f"\n\n\nimport os\n\nif os.path.exists({str(tmp / 'notebooks')!r}):\n"
+        "    def hat(w):\n        raise RuntimeError('the course folder is visible')\n"
+    )
+    submit("snoop", {"hat_answer": answers["hat_answer"] + snoop})
     broken = tmp / "grader" / "submitted" / "broken_json" / ASSIGNMENT
     broken.mkdir(parents=True)
     (broken / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": "code", "source": ')
@@ -369,7 +393,7 @@ def hidden_material(course: dict) -> list[str]:
     """Strings that only the instructor may see: blobs, hidden-test and solution lines."""
     strings = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "END SOLUTION"]
     for cell in course["source"].cells:
-        strings += re.findall(r'unpack\("([A-Za-z0-9+/=]{40})', cell.source)
+        strings += re.findall(r'(?:unpack|sealed)\("([A-Za-z0-9+/=]{40})', cell.source)
     for code in course["answers"].values():
         strings += [
             line.strip()
@@ -441,12 +465,15 @@ def test_students_validate_with_nbgrader(course, tmp_path) -> None:
     assert "VALIDATION FAILED" in result.stdout, result.stdout
 
 
-def test_grading_in_the_sandbox_gives_the_same_scores(course, tmp_path) -> None:
-    """SO3_SANDBOX=1 switches the kernel to grader/sandbox/ by configuration alone."""
-    (tmp_path / "grader").mkdir()
-    for name in ("nbgrader_config.py", "course.py"):
-        shutil.copy(ROOT / "grader" / name, tmp_path / "grader" / name)
-    shutil.copytree(ROOT / "grader" / "sandbox", tmp_path / "grader" / "sandbox")
+def test_submissions_run_in_the_sandbox_by_default(course) -> None:
+    assert "sandbox: on" in course["autograde"].stdout
+    assert course["scores"][("snoop", "hat_generic")] == "2", "the kernel saw the course folder"
+    assert_points(course, "snoop", lose=[], keep=list(FUNCTIONS))
+
+
+def test_grading_without_the_sandbox_gives_the_same_scores(course, tmp_path) -> None:
+    """SO3_SANDBOX=0 (for debugging) switches the kernel back to the plain one."""
+    copy_grader(tmp_path)
     shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp_path / "notebooks" / ASSIGNMENT)
     students = ("full", "textbook_log")
     for student in students:
@@ -454,20 +481,8 @@ def test_grading_in_the_sandbox_gives_the_same_scores(course, tmp_path) -> None:
             course["tmp"] / "grader" / "submitted" / student,
             tmp_path / "grader" / "submitted" / student,
         )
-    # a submission that can tell whether it sees the course folder: in the sandbox it cannot
-    snoop = nbformat.read(course["released"], as_version=4)
-    for cell in snoop.cells:
-        if cell.id in course["answers"]:
-            cell.source = course["answers"][cell.id]
-        if cell.id == "hat_answer":
-            cell.source += (
-                f"\n\n\nimport os\n\nif os.path.exists({str(tmp_path / 'notebooks')!r}):\n"
-                "    def hat(w):\n        raise RuntimeError('the course folder is visible')\n"
-            )
-    folder = tmp_path / "grader" / "submitted" / "snoop" / ASSIGNMENT
-    folder.mkdir(parents=True)
-    nbformat.write(snoop, folder / f"{NOTEBOOK}.ipynb")
-    env = {**os.environ, "SO3_SANDBOX": "1"}
+    env = {**os.environ, "SO3_SANDBOX": "0"}
+    env.pop("SO3_GRADEBOOK_URL", None)
     for command in ("release", "autograde", "grades"):
         result = subprocess.run(
             [PY, "grader/course.py", command],
@@ -478,8 +493,9 @@ def test_grading_in_the_sandbox_gives_the_same_scores(course, tmp_path) -> None:
             env=env,
         )
         assert result.returncode == 0, f"{command}:\n{result.stdout}\n{result.stderr}"
+        if command == "autograde":
+            assert "sandbox: OFF (SO3_SANDBOX=0)" in result.stdout
     with (tmp_path / "grader" / "grades-by-question.csv").open() as handle:
-        sandboxed = {(r["student"], r["grade_id"]): r["score"] for r in csv.DictReader(handle)}
+        plain = {(r["student"], r["grade_id"]): r["score"] for r in csv.DictReader(handle)}
     expected = {key: score for key, score in course["scores"].items() if key[0] in students}
-    assert {key: score for key, score in sandboxed.items() if key[0] in students} == expected
-    assert sandboxed[("snoop", "hat_generic")] == "2", "the kernel saw the course folder"
+    assert plain == expected

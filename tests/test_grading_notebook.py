@@ -396,3 +396,17 @@ def test_a_thread_of_the_notebook_running_during_a_call_fails_the_check(helpers)
         spy.join()
     with contextlib.redirect_stdout(io.StringIO()):
         helpers["check"]("f", "r", lambda x: x, [[1.0]], [[1.0]], atol=0)
+
+
+def test_the_graded_helpers_ignore_names_the_student_defines_later() -> None:
+    namespace: dict = {"__name__": "__main__"}
+    exec(ma.HELPERS, namespace)
+    grading = sys.modules["so3_grading"]
+    exec(
+        "np = None\ndef unpack(text):\n    return None\ndef _call(f, x):\n    return x, None\n",
+        namespace,
+    )
+    with pytest.raises(namespace["CheckError"], match="off by 1 "):
+        grading.check(
+            "f", "r", lambda x: x + 1, [[1.0]], grading.sealed(ma.pack(np.ones((1, 1)))), atol=0
+        )

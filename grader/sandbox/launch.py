@@ -30,6 +30,7 @@ Only the standard library is used: this runs in the grading process's interprete
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import shutil
@@ -292,8 +293,22 @@ def build_command(
     return cmd
 
 
+def _end_with_parent() -> None:
+    """Get SIGTERM when the grading process dies (Linux ``PR_SET_PDEATHSIG``), so that an
+    interrupted or killed grading run leaves no kernel behind; exit if it is already gone."""
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:
+        raise SandboxError("the grading process ended before the kernel started")
+
+
 def run(connection_file: Path, extra: list[str]) -> int:
     """Set up the scratch tree, run the sandboxed kernel, clean up; return its exit status."""
+    _end_with_parent()
     bwrap = _tool("bwrap")
     limits = limits_from_env()
     info = read_connection(connection_file)
