@@ -13,33 +13,39 @@ from __future__ import annotations
 import csv
 import os
 import re
-import resource
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
-from jupyter_client.manager import start_new_kernel
+from jupyter_client.manager import KernelManager, start_new_kernel
+from jupyter_core.paths import jupyter_runtime_dir
 from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
 KERNEL = "python3"
+SANDBOX_KERNEL = "grader-sandbox"  # grader/sandbox/kernels/grader-sandbox
 CELL_TIMEOUT = 60
 
 
-def _env() -> dict[str, str]:
-    """The environment of the grading commands: the default configuration (SQLite gradebook in
-    the copy, no sandbox), Python warnings off."""
+def _env(sandbox: bool | None = None) -> dict[str, str]:
+    """The environment of the grading commands: the course's default configuration (SQLite
+    gradebook in the copy; the sandbox as configured, or SO3_SANDBOX=1/0), Python warnings off,
+    this interpreter's scripts (nbgrader, alembic) first on the PATH."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     for name in ("SO3_GRADEBOOK_URL", "SO3_SANDBOX", "SO3_KERNEL_NAME", "SO3_CELL_TIMEOUT"):
         env.pop(name, None)
+    if sandbox is not None:
+        env["SO3_SANDBOX"] = "1" if sandbox else "0"
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     return env
 
 
@@ -112,6 +118,7 @@ class Autograde:
     cpu: float  # user + system seconds of the command and its children
     graded: int  # submissions graded with full marks
     per_student: list[float]  # seconds per student, as course.py prints them
+    sandbox: bool | None  # None: the course's default configuration
 
     @property
     def per_submission(self) -> float:
@@ -127,20 +134,80 @@ class Autograde:
         return statistics.fmean(self.per_student)
 
 
-def _children_cpu() -> float:
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
-def autograde(n: int, workdir: Path) -> tuple[Autograde, Path]:
-    """Release, ``n`` submissions, timed ``course.py autograde``; returns also the course copy."""
-    course = released_course(workdir / f"course-{n}")
-    make_submissions(course, [f"student{i:03d}" for i in range(1, n + 1)])
-    cpu0 = _children_cpu()
+def _process_table() -> dict[tuple[int, int], tuple[int, float]]:
+    """``{(pid, start time): (parent pid, CPU seconds)}`` of every process, from /proc."""
+    table = {}
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = Path(entry.path, "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()  # fields 3 ... of proc(5)
+        ppid, utime, stime, started = int(fields[1]), int(fields[11]), int(fields[12]), fields[19]
+        table[(int(entry.name), int(started))] = (ppid, (utime + stime) / CLOCK_TICKS)
+    return table
+
+
+def _run_monitored(
+    commands: list[list[str]], cwd: Path, env: dict[str, str]
+) -> tuple[float, float, list[subprocess.CompletedProcess]]:
+    """Run the commands at once; wall seconds, CPU seconds of their process trees, results.
+
+    The CPU time is sampled from /proc every 0.1 s over every descendant (the sandboxed kernels
+    included, which ``getrusage`` does not see), so it is a lower bound: the last 0.1 s of each
+    process may be missed.
+    """
     start = time.perf_counter()
-    result = _course_py(course, "autograde", ASSIGNMENT)
+    procs = [
+        subprocess.Popen(
+            command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for command in commands
+    ]
+    seen: dict[tuple[int, int], float] = {}
+    outputs: list[tuple[str, str]] = [("", "")] * len(procs)
+
+    def read(k: int) -> None:
+        outputs[k] = procs[k].communicate()
+
+    readers = [threading.Thread(target=read, args=(k,)) for k in range(len(procs))]
+    for reader in readers:
+        reader.start()
+    roots = {p.pid for p in procs}
+    while any(reader.is_alive() for reader in readers):
+        table = _process_table()
+        parent = {pid: ppid for (pid, _), (ppid, _) in table.items()}
+        for (pid, started), (_, cpu) in table.items():
+            ancestor, hops = pid, 0
+            while ancestor not in roots and ancestor > 1 and hops < 64:
+                ancestor, hops = parent.get(ancestor, 0), hops + 1
+            if ancestor in roots:
+                seen[(pid, started)] = max(cpu, seen.get((pid, started), 0.0))
+        time.sleep(0.1)
     wall = time.perf_counter() - start
-    cpu = _children_cpu() - cpu0
+    for reader in readers:
+        reader.join()
+    results = [
+        subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+        for proc, (out, err) in zip(procs, outputs, strict=True)
+    ]
+    return wall, sum(seen.values()), results
+
+
+def autograde(n: int, workdir: Path, sandbox: bool | None = None) -> tuple[Autograde, Path]:
+    """Release, ``n`` submissions, timed ``course.py autograde``; returns also the course copy.
+
+    ``sandbox``: None for the course's default, else SO3_SANDBOX=1 or 0."""
+    course = released_course(workdir / f"course-{n}-{sandbox}")
+    make_submissions(course, [f"student{i:03d}" for i in range(1, n + 1)])
+    wall, cpu, (result,) = _run_monitored(
+        [[sys.executable, "grader/course.py", "autograde", ASSIGNMENT]], course, _env(sandbox)
+    )
     lines = re.findall(
         r"^\[\d+/\d+\] \S+: graded, ([\d.]+)/([\d.]+) points \(([\d.]+) s\)$",
         result.stdout,
@@ -152,7 +219,7 @@ def autograde(n: int, workdir: Path) -> tuple[Autograde, Path]:
             f"autograde of {n} full-mark submissions graded {full} with full marks:\n"
             f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
         )
-    return Autograde(n, wall, cpu, full, [float(s) for *_, s in lines]), course
+    return Autograde(n, wall, cpu, full, [float(s) for *_, s in lines], sandbox), course
 
 
 def _execute(path: Path) -> float:
@@ -167,6 +234,34 @@ def _execute(path: Path) -> float:
     )
     client.execute(stderr=subprocess.DEVNULL)  # the kernel's banner warnings
     return time.perf_counter() - start
+
+
+def _execute_sandboxed(path: Path, course: Path) -> float:
+    """``_execute`` in the course's sandboxed kernel (the spec and transport its config sets)."""
+    nb = nbformat.read(path, as_version=4)
+    saved = os.environ.get("JUPYTER_PATH")
+    os.environ["JUPYTER_PATH"] = os.pathsep.join(
+        filter(None, [str(course / "grader" / "sandbox"), saved])
+    )
+    runtime = Path(jupyter_runtime_dir())
+    runtime.mkdir(mode=0o700, parents=True, exist_ok=True)
+    try:
+        start = time.perf_counter()
+        manager = KernelManager(
+            kernel_name=SANDBOX_KERNEL,
+            transport="ipc",
+            ip=str(runtime / f"bench-sandbox-{os.getpid()}"),
+        )
+        client = NotebookClient(
+            nb, km=manager, timeout=CELL_TIMEOUT, resources={"metadata": {"path": str(path.parent)}}
+        )
+        client.execute(stderr=subprocess.DEVNULL)
+        return time.perf_counter() - start
+    finally:
+        if saved is None:
+            os.environ.pop("JUPYTER_PATH", None)
+        else:
+            os.environ["JUPYTER_PATH"] = saved
 
 
 def _kernel_start() -> float:
@@ -184,6 +279,7 @@ def _kernel_start() -> float:
 @dataclass
 class Floor:
     seconds: float  # median, one notebook, kernel start included
+    sandboxed: float  # median, the same in the course's sandboxed kernel
     kernel_start: float  # median
     runs: int
     one_process: float  # seconds, one execution in its own process (interpreter start included)
@@ -215,6 +311,7 @@ def floor(course: Path, runs: int) -> Floor:
         shutil.copy(graded[0], path)
         _execute(path)  # warm-up: file caches, bytecode
         seconds = statistics.median(_execute(path) for _ in range(runs))
+        sandboxed = statistics.median(_execute_sandboxed(path, course) for _ in range(runs))
         kernel = statistics.median(_kernel_start() for _ in range(runs))
         # One execution in its own process, then two at once (interpreter start included).
         times: dict[int, list[float]] = {1: [], 2: []}
@@ -226,7 +323,14 @@ def floor(course: Path, runs: int) -> Floor:
                 times[count].append((time.perf_counter() - start) / count)
                 if any(codes):
                     raise RuntimeError(f"execution in a subprocess failed with exit codes {codes}")
-    return Floor(seconds, kernel, runs, statistics.median(times[1]), statistics.median(times[2]))
+    return Floor(
+        seconds,
+        sandboxed,
+        kernel,
+        runs,
+        statistics.median(times[1]),
+        statistics.median(times[2]),
+    )
 
 
 @dataclass
@@ -254,26 +358,16 @@ def parallel_autograde(n: int, processes: int, workdir: Path) -> Parallel:
     groups = [[f"w{k}-{i:03d}" for i in range(k, n, processes)] for k in range(processes)]
     make_submissions(course, [s for group in groups for s in group])
     nbgrader = str(Path(sys.executable).parent / "nbgrader")
-    env = _env()
-    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
-    cpu0 = _children_cpu()
-    start = time.perf_counter()
-    procs = [
-        subprocess.Popen(
-            [nbgrader, "autograde", ASSIGNMENT, f"--student=w{k}-*", "--force"],
-            cwd=course / "grader",
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        for k in range(processes)
-    ]
-    outputs = [p.communicate(timeout=3600)[0] for p in procs]
-    wall = time.perf_counter() - start
-    cpu = _children_cpu() - cpu0
-    errors = sum(p.returncode != 0 for p in procs)
-    errors += sum(out.count("database is locked") for out in outputs)
+    wall, cpu, results = _run_monitored(
+        [
+            [nbgrader, "autograde", ASSIGNMENT, f"--student=w{k}-*", "--force"]
+            for k in range(processes)
+        ],
+        course / "grader",
+        _env(),
+    )
+    errors = sum(r.returncode != 0 for r in results)
+    errors += sum((r.stdout + r.stderr).count("database is locked") for r in results)
     grades = _course_py(course, "grades", ASSIGNMENT)
     graded = 0
     if grades.returncode == 0:
@@ -286,10 +380,9 @@ def parallel_autograde(n: int, processes: int, workdir: Path) -> Parallel:
     return Parallel(n, processes, wall, cpu, graded, errors)
 
 
-def grading(
-    sizes: list[int], floor_runs: int, parallel: int
-) -> tuple[list[Autograde], Floor, Parallel | None]:
-    """Autograde at each size, the floor, and (``parallel`` > 0 submissions) two processes."""
+def grading(sizes: list[int], floor_runs: int, parallel: int) -> dict:
+    """Autograde at each size (default configuration) and at the largest without the sandbox,
+    the floor, and two nbgrader processes at once on ``parallel`` submissions (0: not run)."""
     with tempfile.TemporaryDirectory(prefix="bench-grading-") as tmp:
         results = []
         first_course = None
@@ -298,5 +391,11 @@ def grading(
             results.append(result)
             if first_course is None:
                 first_course = course
+        unsandboxed, _ = autograde(max(sizes), Path(tmp), sandbox=False)
         both = parallel_autograde(parallel, 2, Path(tmp)) if parallel else None
-        return results, floor(first_course, floor_runs), both
+        return {
+            "results": results,
+            "unsandboxed": unsandboxed,
+            "floor": floor(first_course, floor_runs),
+            "parallel": both,
+        }

@@ -170,6 +170,7 @@ def accuracy_table(results: list[numerics.Accuracy]) -> list[str]:
 
 def grading_table(
     results: list[grading_cost.Autograde],
+    unsandboxed: grading_cost.Autograde,
     floor: grading_cost.Floor,
     parallel: grading_cost.Parallel | None,
 ) -> list[str]:
@@ -180,6 +181,7 @@ def grading_table(
 
     rows = [
         row("floor: the graded notebook run once by nbclient, kernel start included", 1, f, f),
+        row("the same in the course's sandboxed kernel", 1, *[floor.sandboxed] * 2),
         row("kernel start alone (start, ready, shut down)", 1, *[floor.kernel_start] * 2),
         row(
             "floor in its own Python process (interpreter start included)",
@@ -217,6 +219,15 @@ def grading_table(
             last.mean_student,
         )
     )
+    rows.append(
+        row(
+            "`course.py autograde` with SO3_SANDBOX=0 (no sandbox)",
+            unsandboxed.submissions,
+            unsandboxed.wall,
+            unsandboxed.per_submission,
+            f"{unsandboxed.cores_used:.2f}",
+        )
+    )
     if parallel is not None:
         verdict = (
             f"{parallel.graded}/{parallel.submissions} graded full marks, {parallel.errors} errors"
@@ -232,10 +243,11 @@ def grading_table(
             )
         )
     return [
-        "**Grading cost** (default configuration: SQLite gradebook, no sandbox; a fresh copy of "
-        f"the course per row; floor and its variants: median of {floor.runs} runs); × floor = "
-        "seconds per submission / floor; cores busy = CPU seconds of the command and its "
-        "children / wall seconds",
+        "**Grading cost** (the course's default configuration, as `make autograde`: SQLite "
+        "gradebook, grading sandbox unless a row says otherwise; a fresh copy of the course per "
+        f"row; floor and its variants: median of {floor.runs} runs); × floor = seconds per "
+        "submission / floor; cores busy = CPU seconds of the command's process tree (sampled "
+        "from /proc every 0.1 s, a lower bound) / wall seconds",
         "",
         *table(
             [
@@ -327,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
         progress(f"grading, {submissions} submissions")
         sections.append(
             grading_table(
-                *grading_cost.grading(submissions, floor_runs, parallel=2 if smoke else 10)
+                **grading_cost.grading(submissions, floor_runs, parallel=2 if smoke else 10)
             )
         )
     if not args.skip_book:

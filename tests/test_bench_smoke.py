@@ -80,10 +80,12 @@ def test_grading_rows_floor_autograde_and_parallel(smoke) -> None:
     autograde = next(v for k, v in table.items() if "course.py autograde" in k)
     per_student = next(v for k, v in table.items() if k.startswith("of which nbgrader"))[0]
     parallel = next(v for k, v in table.items() if "nbgrader autograde --student" in k)[0]
+    sandboxed = table["the same in the course's sandboxed kernel"][0]
+    unsandboxed = next(v for k, v in table.items() if "SO3_SANDBOX=0" in k)[0]
     assert [r[1] for r in autograde] == ["1"]
-    for row in [floor, *autograde, per_student, parallel]:
+    for row in [floor, sandboxed, *autograde, per_student, unsandboxed, parallel]:
         assert all(is_number(c) for c in row[1:5]), row
-    for row in [*autograde, parallel]:
+    for row in [*autograde, unsandboxed, parallel]:
         assert is_number(row[5]), row  # cores busy
     assert float(floor[2]) > 0
     assert parallel[1] == "2" and "2/2 graded full marks" in parallel[0], parallel
