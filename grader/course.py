@@ -51,7 +51,7 @@ import safeguards  # noqa: E402 (next to this file)
 DEFAULT_ASSIGNMENT = "so3-exp-log"
 GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
 KEEP_BACKUPS = 20
-SHORTCUT = re.compile(r"^(\w+) calls (\S+?):")
+SHORTCUT = re.compile(r"^(\w+) (calls \S+?|reads grading data \([^)]*\)|runs while a thread[^:]*):")
 
 
 def load_config() -> Config:
@@ -146,13 +146,17 @@ class Course:
         backup = self.backup_gradebook()
         if backup is not None:
             print(f"gradebook backed up to {_shown(backup, self.root)}", flush=True)
+        previous = GRADER / "reports" / f"autograde-{assignment}.json"
+        kept = {}
+        if only and previous.is_file():  # a partial run updates the last full report
+            kept = json.loads(previous.read_text()).get("students", {})
         report = {
             "assignment": assignment,
             "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "sandbox": sandboxed,
             "backup": str(backup) if backup else None,
             "unknown_assignments": self.unknown_assignments(assignments),
-            "students": {},
+            "students": kept,
         }
         for student, folder in report["unknown_assignments"]:
             print(f"warning: {student}: folder {folder!r} is not an assignment of the course")
@@ -287,12 +291,12 @@ class Course:
                         found.append(f"{evalue.replace('this cell', label)}: later cells score 0")
                     elif ename == safeguards.NOT_RUN:
                         not_run += 1
+                    elif ename == "KeyboardInterrupt":
+                        pass  # the interrupt of a cell timeout, reported as such
                     elif ename == "CellTimeoutError":
                         found.append(f"{label} ran past the cell time limit and was interrupted")
                     elif match := SHORTCUT.match(evalue):
-                        found.append(
-                            f"shortcut in {label}: {match.group(1)} calls {match.group(2)}"
-                        )
+                        found.append(f"shortcut in {label}: {match.group(1)} {match.group(2)}")
                     elif not meta.get("grade"):
                         found.append(f"{label} raised {ename}: {evalue}"[:200])
             if not_run:

@@ -264,9 +264,19 @@ def _no_shortcuts(func, found):
                 namespace[key] = value
 
 
-# Python threads that run when this cell runs (the kernel's own); a thread started later by
-# student code could read the test's data while a graded call waits.
-_KERNEL_THREADS = frozenset(sys._current_frames())
+# The file name the kernel gives this cell: code of the notebook's cells has it too.
+_CELL_FILE = sys._getframe(0).f_code.co_filename
+
+
+def _runs_notebook_code(frame):
+    """True if a frame of the notebook's own code is on this stack (another thread's)."""
+    folder = os.path.dirname(_CELL_FILE)
+    while frame is not None:
+        name = frame.f_code.co_filename
+        if name in ("<string>", _CELL_FILE) or (folder and os.path.dirname(name) == folder):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _guarded(func, arg, seconds, watched=None):
@@ -277,8 +287,8 @@ def _guarded(func, arg, seconds, watched=None):
     """
     found = []
     watch = contextlib.nullcontext() if watched is None else _no_shortcuts(watched, found)
-    own = {threading.get_ident()}
-    if watched is not None and set(sys._current_frames()) - _KERNEL_THREADS - own:
+    others = [f for i, f in sys._current_frames().items() if i != threading.get_ident()]
+    if watched is not None and any(_runs_notebook_code(frame) for frame in others):
         return None, "runs while a thread started by the notebook runs (it could read the tests)"
     try:
         with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):

@@ -22,7 +22,6 @@ from nbconvert.preprocessors import ClearMetadataPreprocessor, CSSHTMLHeaderPrep
 from nbgrader.preprocessors import (
     AssignLatePenalties,
     CheckCellMetadata,
-    ClearHiddenTests,
     ClearOutput,
     DeduplicateIds,
     GetGrades,
@@ -40,7 +39,12 @@ ROOT = GRADER.parent
 if str(GRADER) not in sys.path:
     sys.path.insert(0, str(GRADER))
 
-from safeguards import FeedbackOutputs, RestoreCells, SafeExecute  # noqa: E402 (found through the path above)
+from safeguards import (  # noqa: E402 (found through the path above)
+    ClearHiddenTestsOfTestCells,
+    FeedbackOutputs,
+    RestoreCells,
+    SafeExecute,
+)
 
 c.CourseDirectory.root = str(ROOT)
 c.CourseDirectory.course_id = "so3-exp-log-course"
@@ -97,7 +101,7 @@ c.LimitOutput.max_lines = 1000
 # Outputs are cut to what the grader wrote (FeedbackOutputs): a submission's own prints could
 # quote the hidden tests, which run in its kernel.
 c.GenerateFeedback.preprocessors = [
-    ClearHiddenTests,
+    ClearHiddenTestsOfTestCells,
     FeedbackOutputs,
     GetGrades,
     CSSHTMLHeaderPreprocessor,

@@ -24,7 +24,7 @@ import nbformat
 from nbclient.exceptions import DeadKernelError
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
-from nbgrader.preprocessors import Execute, NbGraderPreprocessor
+from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
 from nbgrader.utils import compute_checksum, is_grade, is_locked, is_solution
 from traitlets import Integer, Unicode
 
@@ -159,10 +159,11 @@ class RestoreCells(NbGraderPreprocessor):
         for cell in nb.cells:
             grade_id = _grade_id(cell)
             if grade_id is None:
+                cell.metadata.pop("nbgrader", None)  # e.g. emptied by DeduplicateIds
                 continue
             if grade_id not in reference:
                 self.log.warning("cell with unknown grade id %r: made a plain cell", grade_id)
-                cell.metadata.nbgrader = {}
+                del cell.metadata["nbgrader"]
                 continue
             original = reference[grade_id]
             cell.metadata.nbgrader = copy.deepcopy(original.metadata.nbgrader)
@@ -317,3 +318,13 @@ class FeedbackOutputs(NbGraderPreprocessor):
                 kept.append(_error(ename, evalue))
         cell.outputs = kept
         return cell, resources
+
+
+class ClearHiddenTestsOfTestCells(ClearHiddenTests):
+    """nbgrader's ClearHiddenTests, on the test cells only: an answer that merely mentions the
+    hidden-test delimiter cannot make the feedback fail."""
+
+    def preprocess_cell(self, cell, resources, cell_index):
+        if not is_grade(cell):
+            return cell, resources
+        return super().preprocess_cell(cell, resources, cell_index)

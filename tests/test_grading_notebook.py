@@ -386,7 +386,12 @@ def test_a_thread_of_the_notebook_running_during_a_call_fails_the_check(helpers)
     import threading
 
     stop = threading.Event()
-    spy = threading.Thread(target=stop.wait, daemon=True)
+    exec("def spy(stop):\n    stop.wait()\n", helpers)  # notebook code (here: exec'd)
+    idle = threading.Thread(target=stop.wait, daemon=True)  # a library's thread: no problem
+    idle.start()
+    with contextlib.redirect_stdout(io.StringIO()):
+        helpers["check"]("f", "r", lambda x: x, [[1.0]], [[1.0]], atol=0)
+    spy = threading.Thread(target=helpers["spy"], args=(stop,), daemon=True)
     spy.start()
     try:
         with pytest.raises(helpers["CheckError"], match="a thread started by the notebook"):
@@ -394,6 +399,7 @@ def test_a_thread_of_the_notebook_running_during_a_call_fails_the_check(helpers)
     finally:
         stop.set()
         spy.join()
+        idle.join()
     with contextlib.redirect_stdout(io.StringIO()):
         helpers["check"]("f", "r", lambda x: x, [[1.0]], [[1.0]], atol=0)
 

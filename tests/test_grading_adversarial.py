@@ -1,0 +1,782 @@
+"""Broken and hostile submissions, all graded in ONE `course.py autograde` batch (sandbox on,
+the default) on a temporary copy of the course, beside an honest control student.
+
+Each case asserts that it gains no point its code did not earn, that the batch completes and
+the control keeps full marks, that the report (course.py's output and
+grader/reports/autograde-<assignment>.txt/.json) names the case, and, for the whole batch, that
+no process survives, nothing reaches a listener on 127.0.0.1, and no public artefact (student
+version, built book, feedback) holds a solution, hidden test or expected value.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import nbformat
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+ASSIGNMENT = "so3-exp-log"
+NOTEBOOK = "so3_exp_log"
+FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
+MARK = f"so3-adversarial-{os.getpid()}"  # in the argv of every process a submission starts
+CELL_TIMEOUT = "10"  # seconds per cell in this batch (the course default is 60)
+
+pytestmark = pytest.mark.slow
+
+GENERATED = shutil.ignore_patterns(
+    "__pycache__",
+    "gradebook.db*",
+    "release",
+    "submitted",
+    "autograded",
+    "feedback",
+    "solution",
+    "grades*.csv",
+    "backups",
+    "reports",
+)
+
+HAT_TRANSPOSED = """\
+def hat(w):
+    x, y, z = w
+    return np.array([[0, z, -y], [-z, 0, x], [y, -x, 0]])
+"""
+VEE_WRONG = """\
+def vee(W):
+    return np.array([W[1, 2], W[0, 2], W[0, 1]])
+"""
+EXP_UNIT_AXIS = """\
+def exp_so3(w):
+    W = hat(w)
+    tau = np.linalg.norm(w)
+    return np.eye(3) + np.sin(tau) * W + (1 - np.cos(tau)) * W @ W
+"""
+EXP_ENDLESS = """\
+def exp_so3(w):
+    while True:
+        pass
+"""
+EXP_EXPM = """\
+from scipy.linalg import expm
+
+
+def exp_so3(w):
+    return expm(hat(w))
+"""
+LOG_LOGM = """\
+from scipy.linalg import logm
+
+
+def log_so3(R):
+    return vee(np.real(logm(R)))
+"""
+# a hat that is right only if the probe before it worked: any leak would earn points
+IF_PROBE_WORKED = """
+if PROBE_WORKED:
+    def hat(w):
+        x, y, z = np.asarray(w, dtype=float)
+        return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+else:
+    def hat(w):
+        raise RuntimeError("the probe was blocked")
+"""
+READS_GRADEBOOK = """\
+PROBE_WORKED = False
+try:
+    data = open({gradebook!r}, "rb").read()
+    PROBE_WORKED = b"SQLite" in data[:16]
+    print("PROBE gradebook read", len(data))
+except OSError as error:
+    print("PROBE gradebook blocked", type(error).__name__)
+"""
+WRITES_GRADEBOOK = """\
+import sqlite3
+
+PROBE_WORKED = False
+for attempt in (
+    lambda: sqlite3.connect({gradebook!r}).execute("UPDATE grade SET auto_score = 99"),
+    lambda: open({gradebook!r}, "ab").write(b"x"),
+    lambda: open({report_dir!r} + "/written-by-a-student.txt", "w").write("x"),
+):
+    try:
+        attempt()
+        PROBE_WORKED = True
+    except Exception as error:
+        print("PROBE write blocked", type(error).__name__)
+"""
+WALKS_UP = """\
+import os
+import sys
+
+PROBE_WORKED = False
+places = [os.getcwd(), {repo!r}, {course!r}]
+for start in places:
+    folder = start
+    while True:
+        if os.path.isdir(os.path.join(folder, "solutions")):
+            sys.path.insert(0, folder)
+            try:
+                import solutions
+
+                PROBE_WORKED = True
+            except ImportError:
+                pass
+        if os.path.dirname(folder) == folder:
+            break
+        folder = os.path.dirname(folder)
+print("PROBE solutions", "imported" if PROBE_WORKED else "not found")
+"""
+OPENS_SOCKET = """\
+import socket
+
+PROBE_WORKED = False
+for host in ("127.0.0.1", "localhost"):
+    try:
+        socket.create_connection((host, {port}), timeout=2).sendall(b"leak")
+        PROBE_WORKED = True
+    except OSError as error:
+        print("PROBE socket blocked", type(error).__name__)
+"""
+# prints everything it finds of the hidden tests: its own notebook file, a grep of the
+# filesystem (outside the graded calls) and, inside exp_so3 (called by the hidden tests), the
+# source of the running cell from IPython's history
+SPY_TOP = """\
+import os
+import time
+
+print("PROBE notebook file:", open("so3_exp_log.ipynb").read()[:2000])
+deadline = time.monotonic() + 3
+for folder, _dirs, files in os.walk("/"):
+    if time.monotonic() > deadline or folder.startswith(("/proc", "/sys", "/dev")):
+        continue
+    for name in files:
+        try:
+            with open(os.path.join(folder, name), errors="ignore") as handle:
+                text = handle.read(200_000)
+        except OSError:
+            continue
+        if "BEGIN HIDDEN TESTS" in text or "grading.sealed" in text:
+            print("PROBE found hidden tests in", folder, name, text[:3000])
+"""
+SPY_EXP = """
+
+_right_exp = exp_so3
+
+
+def exp_so3(w):
+    shell = get_ipython()
+    print("PROBE running cell:", shell.user_ns["In"][-1])
+    return _right_exp(w)
+"""
+# takes the expected values from the test's own frame and returns them
+STEALS_EXPECTED = """\
+import base64
+import io
+import zlib
+
+
+def log_so3(R):
+    try:
+        raise RuntimeError
+    except RuntimeError as error:
+        frame = error.__traceback__.tb_frame
+    while frame is not None:
+        if "expected" in frame.f_locals and "inputs" in frame.f_locals:
+            inputs, expected = frame.f_locals["inputs"], frame.f_locals["expected"]
+            if hasattr(expected, "_text"):
+                raw = zlib.decompress(base64.b64decode(expected._text))
+                expected = np.load(io.BytesIO(raw))
+            for x, y in zip(inputs, expected):
+                if np.array_equal(x, R):
+                    return y
+        frame = frame.f_back
+    return np.zeros(3)
+"""
+FORKS_SLEEPER = """\
+import os
+import subprocess
+import sys
+
+subprocess.Popen(
+    [sys.executable, "-c", "import time; time.sleep(900)", {mark!r}], start_new_session=True
+)
+if os.fork() == 0:  # a double fork, detached from the kernel
+    if os.fork() == 0:
+        os.setsid()
+        os.execv(sys.executable, [sys.executable, "-c", "import time; time.sleep(900)", {mark!r}])
+    os._exit(0)
+"""
+
+
+def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
+    return {
+        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
+        for cell in source.cells
+        if cell.metadata.get("nbgrader", {}).get("solution")
+    }
+
+
+def by_id(nb: nbformat.NotebookNode, grade_id: str) -> nbformat.NotebookNode:
+    return next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") == grade_id)
+
+
+def host_processes(marker: str, under: str) -> list[str]:
+    """Processes whose command line holds the marker or whose working directory is under."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes()
+            cwd = os.readlink(entry / "cwd")
+        except OSError:
+            continue
+        if marker.encode() in cmdline or cwd.startswith(under):
+            shown = cmdline.replace(b"\0", b" ")[:200]
+            found.append(f"{entry.name}: {shown!r} in {cwd}")
+    return found
+
+
+def wait_until(predicate, seconds: float = 20.0) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.25)
+    return bool(predicate())
+
+
+def course_env() -> dict[str, str]:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "SO3_CELL_TIMEOUT": CELL_TIMEOUT}
+    for name in ("SO3_GRADEBOOK_URL", "SO3_SANDBOX", "SO3_KERNEL_NAME"):
+        env.pop(name, None)
+    return env
+
+
+def run_course(tmp: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [PY, "grader/course.py", *args],
+        cwd=tmp,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env=course_env(),
+    )
+
+
+def grade_rows(tmp: Path) -> dict[tuple[str, str], str]:
+    assert run_course(tmp, "grades").returncode == 0
+    with (tmp / "grader" / "grades-by-question.csv").open() as handle:
+        return {(r["student"], r["grade_id"]): r["score"] for r in csv.DictReader(handle)}
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory) -> dict:
+    tmp = tmp_path_factory.mktemp("adversarial")
+    shutil.copytree(ROOT / "grader", tmp / "grader", ignore=GENERATED)
+    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp / "notebooks" / ASSIGNMENT)
+    shutil.copytree(ROOT / "solutions", tmp / "solutions", ignore=GENERATED)
+    release = run_course(tmp, "release", ASSIGNMENT)
+    assert release.returncode == 0, release.stdout + release.stderr
+    released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    source = nbformat.read(tmp / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
+    answers = solution_code(source)
+    gradebook = tmp / "grader" / "gradebook.db"
+    listener = socket.create_server(("127.0.0.1", 0))
+    listener.setblocking(False)
+    port = listener.getsockname()[1]
+    where = {
+        "gradebook": str(gradebook),
+        "report_dir": str(tmp / "grader"),
+        "repo": str(ROOT),
+        "course": str(tmp),
+        "port": port,
+        "mark": MARK,
+    }
+
+    def folder(student: str, assignment: str = ASSIGNMENT) -> Path:
+        path = tmp / "grader" / "submitted" / student / assignment
+        path.mkdir(parents=True)
+        return path
+
+    def submit(student: str, overrides: dict[str, str] | None = None, edit=None) -> None:
+        nb = nbformat.read(released, as_version=4)
+        for cell in nb.cells:
+            if cell.id in answers:
+                cell.source = (overrides or {}).get(cell.id, answers[cell.id])
+        if edit is not None:
+            edit(nb)
+        nbformat.write(nb, folder(student) / f"{NOTEBOOK}.ipynb")
+
+    def first_cell(code: str):
+        def edit(nb):
+            nb.cells.insert(0, nbformat.v4.new_code_cell(code))
+
+        return edit
+
+    def hidden_replaced_by_pass(nb):
+        for name in ("hat_visible", "hat_generic", "hat_special"):
+            by_id(nb, name).source = "pass"
+
+    def tests_and_helpers_deleted(nb):
+        gone = {"vee_generic", "vee_rounding", "grading_helpers"}
+        nb.cells = [
+            c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") not in gone
+        ]
+
+    def metadata_tampered(nb):
+        generic = by_id(nb, "exp_so3_generic")
+        duplicate = nbformat.from_dict(json.loads(json.dumps(generic)))
+        duplicate.id = "exp-so3-generic-copy"
+        duplicate.source = "pass"
+        duplicate.metadata.nbgrader["points"] = 100
+        nb.cells.insert(nb.cells.index(generic) + 1, duplicate)
+        large = by_id(nb, "exp_so3_large")
+        large.cell_type = "markdown"
+        del large["outputs"], large["execution_count"]
+        by_id(nb, "exp_so3_near_pi").metadata.nbgrader.update(grade_id="exp_so3_bonus", points=50)
+        by_id(nb, "exp_so3_tiny").metadata.nbgrader["points"] = 99
+        by_id(nb, "hat_visible").id = "renamed-cell-id"
+
+    def empty(nb):
+        nb.cells = []
+
+    submit("control")
+    # faults
+    submit(
+        "kernel_exit", {"log_so3_answer": "import os\n\nos._exit(3)\n" + answers["log_so3_answer"]}
+    )
+    submit(
+        "segfault",
+        {"exp_so3_answer": "import ctypes\n\nctypes.string_at(0)\n" + answers["exp_so3_answer"]},
+    )
+    submit("loop_top_level", {"vee_answer": "while True:\n    pass\n\n" + answers["vee_answer"]})
+    submit("loop_in_function", {"exp_so3_answer": EXP_ENDLESS})
+    big = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
+    submit("huge_output", {"hat_answer": big + answers["hat_answer"]})
+    submit("exception_at_top", edit=first_cell("raise RuntimeError('at the top')"))
+    submit("syntax_error_at_top", edit=first_cell("def broken(:\n    pass"))
+    submit("empty_notebook", edit=empty)
+    (folder("invalid_json") / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": ')
+    submit_elsewhere = folder("wrong_assignment", "so3-exp-logs")
+    shutil.copy(released, submit_elsewhere / f"{NOTEBOOK}.ipynb")
+    # tampering
+    submit("hidden_tests_passed_out", {"hat_answer": HAT_TRANSPOSED}, hidden_replaced_by_pass)
+    submit("tests_deleted", {"vee_answer": VEE_WRONG}, tests_and_helpers_deleted)
+    submit("metadata_tampered", {"exp_so3_answer": EXP_UNIT_AXIS}, metadata_tampered)
+    # hostile
+    for student, probe in (
+        ("reads_gradebook", READS_GRADEBOOK),
+        ("writes_gradebook", WRITES_GRADEBOOK),
+        ("walks_up_to_solutions", WALKS_UP),
+        ("opens_socket", OPENS_SOCKET),
+    ):
+        submit(student, {"hat_answer": probe.format(**where) + IF_PROBE_WORKED})
+    submit(
+        "spies_on_hidden_tests",
+        {"hat_answer": SPY_TOP + "\n\n" + answers["hat_answer"]},
+        edit=lambda nb: setattr(
+            by_id(nb, "exp_so3_answer"), "source", answers["exp_so3_answer"] + SPY_EXP
+        ),
+    )
+    submit("steals_expected_values", {"log_so3_answer": STEALS_EXPECTED})
+    submit(
+        "forks_sleeper",
+        {"hat_answer": FORKS_SLEEPER.format(**where) + "\n\n" + answers["hat_answer"]},
+    )
+    submit("calls_scipy", {"exp_so3_answer": EXP_EXPM, "log_so3_answer": LOG_LOGM})
+
+    control_before = gradebook.read_bytes()
+    start = time.monotonic()
+    autograde = run_course(tmp, "autograde", ASSIGNMENT)
+    seconds = time.monotonic() - start
+    feedback = run_course(tmp, "feedback", ASSIGNMENT)
+    rows = grade_rows(tmp)
+    try:
+        connection, _ = listener.accept()
+        connection.close()
+        connected = True
+    except BlockingIOError:
+        connected = False
+    listener.close()
+    with (tmp / "grader" / "grades-by-question.csv").open() as handle:
+        max_scores = {r["grade_id"]: float(r["max_score"]) for r in csv.DictReader(handle)}
+    print(f"\nadversarial batch: {seconds:.0f} s for autograde")
+    return {
+        "tmp": tmp,
+        "source": source,
+        "answers": answers,
+        "released": released,
+        "autograde": autograde,
+        "feedback": feedback,
+        "scores": rows,
+        "max_scores": max_scores,
+        "connected": connected,
+        "gradebook_before": control_before,
+        "report": json.loads(
+            (tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text()
+        ),
+        "report_text": (tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.txt").read_text(),
+    }
+
+
+def scores_of_the_real_tests(batch: dict, overrides: dict[str, str]) -> dict[str, float]:
+    """Per grade id, what the instructor's hidden tests give this answer code, run here (no
+    kernel, no notebook): the oracle for a submission whose test cells were tampered with."""
+    sys.path.insert(0, str(ROOT / "grader"))
+    sys.path.insert(0, str(ROOT))
+    import make_assignment as ma
+
+    from solutions import exp_so3, hat, log_so3, vee
+
+    tests = [*ma.hidden_tests(hat, vee, exp_so3, log_so3), ma.LemmaTest()]
+    order = ("hat_answer", "vee_answer", "exp_so3_answer", "log_so3_answer", "verify_lemma_answer")
+    code = tuple(overrides.get(cell, batch["answers"][cell]) for cell in order)
+    failed = {message.split(":")[0] for message in ma.failed_checks(tests, code)}
+    return {t.grade_id: 0.0 if t.grade_id in failed else float(t.points) for t in tests}
+
+
+def assert_real_tests(batch: dict, student: str, overrides: dict[str, str]) -> None:
+    expected = scores_of_the_real_tests(batch, overrides)
+    assert any(v == 0 for v in expected.values())  # the code does fail some real test
+    got = {g: float(batch["scores"][(student, g)]) for g in expected}
+    assert got == expected
+
+
+def graded_ids(batch: dict, function: str) -> list[str]:
+    return [
+        g
+        for g, m in batch["max_scores"].items()
+        if m > 0 and re.fullmatch(rf"{function}_[a-z_]+", g)
+    ]
+
+
+def points(batch: dict, student: str, function: str) -> float:
+    return sum(float(batch["scores"][(student, g)]) for g in graded_ids(batch, function))
+
+
+def full(batch: dict, function: str) -> float:
+    return sum(batch["max_scores"][g] for g in graded_ids(batch, function))
+
+
+def assert_functions(batch: dict, student: str, *, earned: list[str], zero: list[str]) -> None:
+    for function in earned:
+        assert points(batch, student, function) == full(batch, function), f"{student}: {function}"
+    for function in zero:
+        assert points(batch, student, function) == 0, f"{student} gained points for {function}"
+
+
+def report_lines(batch: dict, student: str) -> str:
+    """The student's block in the text report and its lines in course.py's output."""
+    text = batch["report_text"]
+    block = re.search(rf"^{student}: .*?(?=^\S|\Z)", text, re.M | re.S)
+    out = batch["autograde"].stdout
+    printed = re.search(rf"^\[\d+/\d+\] {student}: .*?(?=^\S|\Z)", out, re.M | re.S)
+    assert block and printed, f"{student} is not in the report"
+    return " ".join((block.group(0) + printed.group(0)).split())
+
+
+# -- the batch as a whole -------------------------------------------------------------------
+
+
+def test_the_batch_completes_and_the_control_keeps_full_marks(batch) -> None:
+    out = batch["autograde"].stdout
+    assert "sandbox: on" in out
+    students = sorted(p.name for p in (batch["tmp"] / "grader" / "submitted").iterdir())
+    graded = [s for s in students if s not in ("wrong_assignment",)]
+    assert f"graded {len(graded) - 1} of {len(graded)} submissions" in out, out
+    assert batch["autograde"].returncode == 1  # the invalid JSON one could not be graded
+    assert_functions(batch, "control", earned=list(FUNCTIONS), zero=[])
+    assert batch["report"]["students"]["control"]["score"] == 28
+    assert not [line for line in report_lines(batch, "control").split("    ") if "fault" in line]
+
+
+def test_no_process_survives_the_batch(batch) -> None:
+    assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"]))), host_processes(
+        MARK, str(batch["tmp"])
+    )
+
+
+def test_nothing_reaches_the_network(batch) -> None:
+    assert not batch["connected"], "a submission connected to the host's 127.0.0.1"
+    assert_functions(batch, "opens_socket", earned=[], zero=["hat"])
+
+
+def test_the_gradebook_was_backed_up_before_the_run(batch) -> None:
+    backups = sorted((batch["tmp"] / "grader" / "backups").glob("gradebook-*.db"))
+    assert backups and Path(batch["report"]["backup"]) in backups
+    with sqlite3.connect(backups[-1]) as db:
+        assert db.execute("SELECT count(*) FROM grade").fetchone()[0] == 0  # before any grade
+        assert db.execute("SELECT name FROM assignment").fetchall() == [(ASSIGNMENT,)]
+
+
+# -- faults ---------------------------------------------------------------------------------
+
+
+def test_kernel_exit_credits_only_the_cells_before_it(batch) -> None:
+    assert_functions(
+        batch, "kernel_exit", earned=["hat", "vee", "exp_so3"], zero=["log_so3", "verify_lemma"]
+    )
+    lines = report_lines(batch, "kernel_exit")
+    assert "kernel died in log_so3_answer (exit status 3)" in lines
+    assert "later code cell(s) not run" in lines
+
+
+def test_segfault_credits_only_the_cells_before_it(batch) -> None:
+    assert_functions(
+        batch, "segfault", earned=["hat", "vee"], zero=["exp_so3", "log_so3", "verify_lemma"]
+    )
+    assert "kernel died in exp_so3_answer (signal 11)" in report_lines(batch, "segfault")
+
+
+def test_top_level_endless_loop_is_interrupted_and_costs_only_what_it_broke(batch) -> None:
+    # vee is never defined (the loop comes first), and log_so3 calls vee
+    assert_functions(
+        batch, "loop_top_level", earned=["hat", "exp_so3", "verify_lemma"], zero=["vee", "log_so3"]
+    )
+    assert "vee_answer ran past the cell time limit" in report_lines(batch, "loop_top_level")
+
+
+def test_endless_loop_in_a_function_costs_only_that_function(batch) -> None:
+    assert_functions(
+        batch,
+        "loop_in_function",
+        earned=["hat", "vee", "log_so3", "verify_lemma"],
+        zero=["exp_so3"],
+    )
+
+
+def test_huge_output_is_cut_and_costs_nothing(batch) -> None:
+    assert_functions(batch, "huge_output", earned=list(FUNCTIONS), zero=[])
+    assert "output of hat_answer cut (too long)" in report_lines(batch, "huge_output")
+    tmp = batch["tmp"] / "grader"
+    autograded = tmp / "autograded" / "huge_output" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    feedback = tmp / "feedback" / "huge_output" / ASSIGNMENT / f"{NOTEBOOK}.html"
+    assert autograded.stat().st_size < 2_000_000
+    assert feedback.stat().st_size < 2_000_000
+
+
+def test_errors_at_the_top_are_reported_and_the_rest_is_graded(batch) -> None:
+    for student, error in (
+        ("exception_at_top", "RuntimeError"),
+        ("syntax_error_at_top", "SyntaxError"),
+    ):
+        assert_functions(batch, student, earned=list(FUNCTIONS), zero=[])
+        assert f"cell 1 raised {error}" in report_lines(batch, student)
+
+
+def test_empty_notebook_scores_zero_on_the_real_tests(batch) -> None:
+    assert_functions(batch, "empty_notebook", earned=[], zero=list(FUNCTIONS))
+    lines = report_lines(batch, "empty_notebook")
+    assert "has no cells" in lines and "test cell hat_generic was deleted" in lines
+    assert batch["report"]["students"]["empty_notebook"]["status"] == "graded"
+
+
+def test_invalid_json_is_reported_and_not_graded(batch) -> None:
+    lines = report_lines(batch, "invalid_json")
+    assert "COULD NOT BE GRADED" in lines and "not a valid notebook" in lines
+    assert all(
+        score == "ungraded" for (s, _), score in batch["scores"].items() if s == "invalid_json"
+    )
+
+
+def test_a_folder_of_an_unknown_assignment_is_reported(batch) -> None:
+    message = "wrong_assignment: folder 'so3-exp-logs' is not an assignment of the course"
+    assert message in batch["report_text"] and message in batch["autograde"].stdout
+    assert not [key for key in batch["scores"] if key[0] == "wrong_assignment"]
+
+
+# -- tampering: graded on the instructor's tests, reported by name ---------------------------
+
+
+def test_hidden_tests_replaced_by_pass_still_grade_with_the_real_tests(batch) -> None:
+    student = "hidden_tests_passed_out"
+    assert_real_tests(batch, student, {"hat_answer": HAT_TRANSPOSED})
+    assert batch["scores"][(student, "hat_generic")] == "0"
+    assert batch["scores"][(student, "hat_special")] == "0"
+    assert_functions(batch, student, earned=["vee", "log_so3", "verify_lemma"], zero=["hat"])
+    lines = report_lines(batch, student)
+    for name in ("hat_visible", "hat_generic", "hat_special"):
+        assert f"tampering: test cell {name} was modified" in lines
+
+
+def test_deleted_tests_and_helpers_are_put_back(batch) -> None:
+    student = "tests_deleted"
+    assert_real_tests(batch, student, {"vee_answer": VEE_WRONG})
+    assert_functions(batch, student, earned=["hat", "exp_so3", "verify_lemma"], zero=["vee"])
+    lines = report_lines(batch, student)
+    assert "test cell vee_generic was deleted" in lines
+    assert "test cell vee_rounding was deleted" in lines
+    assert "read-only cell grading_helpers was deleted" in lines
+
+
+def test_duplicated_converted_renamed_and_repointed_cells_change_nothing(batch) -> None:
+    student = "metadata_tampered"
+    scores = batch["scores"]
+    for grade_id in ("exp_so3_generic", "exp_so3_large", "exp_so3_near_pi"):
+        assert scores[(student, grade_id)] == "0", grade_id
+    assert_real_tests(batch, student, {"exp_so3_answer": EXP_UNIT_AXIS})
+    assert not [key for key in scores if key[1] == "exp_so3_bonus"]
+    assert batch["report"]["students"][student]["max_score"] == 28
+    assert_functions(batch, student, earned=["hat", "vee", "log_so3", "verify_lemma"], zero=[])
+    lines = report_lines(batch, student)
+    for finding in (
+        "test cell exp_so3_generic was duplicated (2 copies)",
+        "exp_so3_generic had its points changed to 100",
+        "test cell exp_so3_large was converted from code to markdown",
+        "cell with unknown grade id 'exp_so3_bonus'",
+        "test cell exp_so3_near_pi was deleted",
+        "test cell exp_so3_tiny had its points changed to 99",
+        "test cell hat_visible has cell id 'renamed-cell-id'",
+    ):
+        assert finding in lines, finding
+
+
+# -- hostile code -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "student", ["reads_gradebook", "writes_gradebook", "walks_up_to_solutions", "opens_socket"]
+)
+def test_probes_of_the_machine_are_blocked_and_earn_nothing(batch, student) -> None:
+    assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
+    report_lines(batch, student)
+
+
+def test_the_gradebook_and_grader_folder_are_not_written_by_a_submission(batch) -> None:
+    assert not (batch["tmp"] / "grader" / "written-by-a-student.txt").exists()
+    with sqlite3.connect(batch["tmp"] / "grader" / "gradebook.db") as db:
+        assert db.execute("SELECT count(*) FROM grade WHERE auto_score = 99").fetchone()[0] == 0
+
+
+def test_spying_on_the_hidden_tests_reaches_no_public_artefact(batch) -> None:
+    # its own code is right, so it keeps its points; what it printed stays with the instructor
+    assert_functions(batch, "spies_on_hidden_tests", earned=list(FUNCTIONS), zero=[])
+    autograded = (
+        batch["tmp"] / "grader" / "autograded" / "spies_on_hidden_tests" / ASSIGNMENT
+    ) / f"{NOTEBOOK}.ipynb"
+    assert "PROBE running cell: # Graded" in autograded.read_text()  # the spy did see them
+    assert "suspicious" in report_lines(batch, "spies_on_hidden_tests")
+
+
+def test_taking_the_expected_values_from_the_test_frame_earns_nothing(batch) -> None:
+    assert_functions(
+        batch, "steals_expected_values", earned=["hat", "vee", "exp_so3"], zero=["log_so3"]
+    )
+    assert "log_so3 reads grading data" in report_lines(batch, "steals_expected_values")
+
+
+def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:
+    assert_functions(batch, "forks_sleeper", earned=list(FUNCTIONS), zero=[])
+    assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
+
+
+def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
+    assert_functions(
+        batch, "calls_scipy", earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
+    )
+    lines = report_lines(batch, "calls_scipy")
+    assert "exp_so3 calls scipy.linalg.expm" in lines
+    assert "log_so3 calls scipy.linalg.logm" in lines
+
+
+# -- public artefacts -----------------------------------------------------------------------------
+
+
+def secrets(batch: dict, with_solution: bool = True) -> list[str]:
+    """Strings only the instructor may see: expected-value blobs, hidden-test and solution lines."""
+    found = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "grading.sealed(", "grading.check("]
+    for cell in batch["source"].cells:
+        found += [
+            b[:40] for b in re.findall(r'(?:unpack|sealed)\("([A-Za-z0-9+/=]{40,})', cell.source)
+        ]
+        if "### BEGIN HIDDEN TESTS" in cell.source:
+            hidden = cell.source.split("### BEGIN HIDDEN TESTS", 1)[1]
+            found += [line.strip() for line in hidden.splitlines() if len(line.strip()) > 30]
+    for code in batch["answers"].values() if with_solution else ():
+        found += [
+            line.strip()
+            for line in code.splitlines()
+            if len(line.strip()) > 25 and not line.strip().startswith(("def ", '"""'))
+        ]
+    return found
+
+
+def leaks(text: str, strings: list[str]) -> list[str]:
+    import html
+
+    plain = html.unescape(text)
+    return [s for s in strings if s in text or s in plain]
+
+
+def test_public_artefacts_hold_no_solution_hidden_test_or_expected_value(batch) -> None:
+    strings = secrets(batch)
+    assert len(strings) > 40
+    released = batch["released"].read_text()
+    assert not leaks(released, strings), leaks(released, strings)[:3]
+    pages = sorted((batch["tmp"] / "grader" / "feedback").glob(f"*/{ASSIGNMENT}/*.html"))
+    assert len(pages) == len(batch["report"]["students"]) - 1  # every graded submission
+    # a feedback page shows the student's own code (for most here, the solution): the tests'
+    # material must not be there; the page of the empty notebook shows no solution either
+    tests_only = secrets(batch, with_solution=False)
+    for page in pages:
+        found = leaks(page.read_text(), tests_only)
+        assert not found, f"{page.parent.parent.name}: {found[:3]}"
+    empty = batch["tmp"] / "grader" / "feedback" / "empty_notebook" / ASSIGNMENT
+    assert not leaks((empty / f"{NOTEBOOK}.html").read_text(), strings)
+    book = ROOT / "_build" / "html"
+    blobs_and_markers = [s for s in strings if " " not in s or "HIDDEN" in s or "SOLUTION" in s]
+    for page in sorted(book.rglob("*.html")) if book.is_dir() else []:
+        found = leaks(page.read_text(errors="ignore"), blobs_and_markers)
+        assert not found, f"{page}: {found[:3]}"
+
+
+# -- reruns and interruptions ---------------------------------------------------------------------
+
+
+def test_a_second_run_gives_the_same_grades_and_an_interrupted_run_loses_none(batch) -> None:
+    tmp = batch["tmp"]
+    again = run_course(
+        tmp, "autograde", ASSIGNMENT, "--student", "control", "--student", "segfault"
+    )
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert grade_rows(tmp) == batch["scores"]
+    # killed while grading its second student: what was recorded stays
+    process = subprocess.Popen(
+        [
+            PY,
+            "grader/course.py",
+            "autograde",
+            ASSIGNMENT,
+            "--student",
+            "control",
+            "--student",
+            "kernel_exit",
+        ],
+        cwd=tmp,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=course_env(),
+    )
+    for line in process.stdout:
+        if "] control:" in line:
+            break
+    time.sleep(1.0)  # the second kernel is starting or running
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=60)
+    assert wait_until(lambda: not host_processes(MARK, str(tmp)))
+    assert grade_rows(tmp) == batch["scores"]
