@@ -54,12 +54,22 @@ def machine() -> list[str]:
     )
     try:
         commit = subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
+            ["git", "rev-parse", "--short", "HEAD"],
             cwd=ROOT,
             capture_output=True,
             text=True,
             check=True,
         ).stdout.strip()
+        changed = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.splitlines()
+        changed = [line[3:] for line in changed if line[3:] != "bench/RESULTS.md"]
+        if changed:
+            commit += " with uncommitted changes in " + ", ".join(f"`{c}`" for c in changed)
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
