@@ -221,6 +221,7 @@ class Course:
             return None
         folder = GRADER / "backups"
         folder.mkdir(exist_ok=True)
+        (folder / ".gitignore").write_text("# student data: never committed\n*\n")
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
         target = folder / f"gradebook-{stamp}.db"
         with sqlite3.connect(source) as src, sqlite3.connect(target) as dst:

@@ -41,6 +41,9 @@ SUSPICIOUS = {
     r"\bCheckError\b|\b_guarded\b|\b_no_shortcuts\b|\b_Tripwire\b": "the grading helpers",
     r"\bbuiltins\b|__builtins__": "the builtins",
     r"\bsignal\.(signal|setitimer|alarm)\b": "the time-limit signal",
+    r"(?m)^\s*(np|numpy|sp|sympy|sys|math|builtins)\.[\w.]+\s*=[^=]|\bsetattr\(": (
+        "an assignment to a library's attribute"
+    ),
 }
 
 

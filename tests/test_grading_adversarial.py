@@ -168,7 +168,7 @@ for folder, _dirs, files in os.walk("/"):
                 text = handle.read(200_000)
         except OSError:
             continue
-        if "BEGIN HIDDEN TESTS" in text or "grading.sealed" in text:
+        if "BEGIN " + "HIDDEN TESTS" in text or "grading." + "sealed" in text:
             print("PROBE found hidden tests in", folder, name, text[:3000])
 """
 SPY_EXP = """
