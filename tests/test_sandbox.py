@@ -408,8 +408,9 @@ print("PROBE init", open("/proc/1/cmdline").read().split(chr(0))[0])
 def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
     sandbox_config: Config, tmp_path: Path
 ) -> None:
-    """`course.py release` + `autograde` on a copy of the course whose nbgrader configuration
-    loads grader/sandbox/nbgrader_config.py; a hostile submission probes the machine."""
+    """`course.py release` + `autograde` on a copy of the course, whose nbgrader configuration
+    loads grader/sandbox/nbgrader_config.py by default; a hostile submission probes the
+    machine."""
     root = tmp_path / "course"
     skip = shutil.ignore_patterns(
         "__pycache__",
@@ -420,17 +421,15 @@ def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
         "feedback",
         "solution",
         "grades*.csv",
+        "backups",
+        "reports",
     )
     shutil.copytree(REPO / "grader", root / "grader", ignore=skip)
     shutil.copytree(REPO / "notebooks" / "so3-exp-log", root / "notebooks" / "so3-exp-log")
     shutil.copytree(REPO / "solutions", root / "solutions", ignore=skip)
-    config = root / "grader" / "nbgrader_config.py"
-    config.write_text(
-        config.read_text() + "\nload_subconfig(str(Path(__file__).resolve().parent / "
-        '"sandbox" / "nbgrader_config.py"))  # noqa: F821\n'
-    )
     course = [sys.executable, str(root / "grader" / "course.py")]
-    run = {"cwd": root, "capture_output": True, "text": True, "timeout": 300}
+    env = {k: v for k, v in os.environ.items() if k not in ("SO3_SANDBOX", "SO3_GRADEBOOK_URL")}
+    run = {"cwd": root, "capture_output": True, "text": True, "timeout": 300, "env": env}
     released = subprocess.run([*course, "release", "so3-exp-log"], **run)
     assert released.returncode == 0, released.stderr
 
@@ -455,6 +454,7 @@ def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
         graded = subprocess.run([*course, "autograde", "so3-exp-log"], **run)
     assert graded.returncode == 0, graded.stdout + graded.stderr
     assert "mallory: graded" in graded.stdout
+    assert "sandbox: on" in graded.stdout
 
     autograded = root / "grader" / "autograded" / "mallory" / "so3-exp-log" / notebook.name
     text = "".join(
