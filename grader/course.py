@@ -289,7 +289,7 @@ class Course:
                         continue
                     ename, evalue = output.ename, str(output.evalue)
                     if ename == safeguards.KERNEL_DIED:
-                        found.append(f"{evalue.replace('this cell', label)}: later cells score 0")
+                        found.append(f"{evalue.replace('this cell', label)}; later cells score 0")
                     elif ename == safeguards.NOT_RUN:
                         not_run += 1
                     elif ename == "KeyboardInterrupt":

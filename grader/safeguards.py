@@ -21,7 +21,7 @@ import re
 from pathlib import Path
 
 import nbformat
-from nbclient.exceptions import DeadKernelError
+from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
@@ -216,8 +216,10 @@ def _size(msg: dict) -> int:
 class SafeExecute(Execute):
     """nbgrader's Execute: a dead kernel never credits a later cell; output per cell is capped.
 
-    When the kernel dies (``os._exit``, a segfault, the CPU limit), the cell that was running
-    gets a ``KernelDied`` error output and every later code cell a ``NotRunKernelDied`` one, so
+    When the kernel dies (``os._exit``, a segfault, the CPU limit) or does not respond to the
+    interrupt of a cell timeout (student code that catches ``KeyboardInterrupt``), the cell that
+    was running gets a ``KernelDied`` error output and every later code cell a
+    ``NotRunKernelDied`` one, so
     all of them score 0 (nbgrader scores a test cell with no error output as passed, and a cell
     that never ran has none). Stream and display output beyond ``max_output_bytes`` per cell is
     dropped (one line says how much); error outputs are always kept, their text cut to the cap.
@@ -237,7 +239,7 @@ class SafeExecute(Execute):
         if self._died_in is not None:
             if cell.cell_type == "code":
                 cell.outputs = [
-                    _error(NOT_RUN, f"not run: the kernel died in {self._died_in}; 0 points")
+                    _error(NOT_RUN, f"not run: the kernel ended in {self._died_in}; 0 points")
                 ]
             return cell, self.resources
         try:
@@ -247,6 +249,12 @@ class SafeExecute(Execute):
             status = self._exit_status()
             cell.outputs.append(_error(KERNEL_DIED, f"the kernel died in this cell{status}"))
             self.log.error("kernel died in %s%s", name, status)
+            return cell, self.resources
+        except CellTimeoutError:  # the interrupt did not end the cell (e.g. it was caught)
+            self._died_in = name
+            what = "the kernel stopped responding in this cell (the interrupt did not end it)"
+            cell.outputs.append(_error(KERNEL_DIED, what))
+            self.log.error("kernel unresponsive in %s", name)
             return cell, self.resources
 
     def _exit_status(self) -> str:

@@ -365,6 +365,9 @@ def batch(tmp_path_factory) -> dict:
     )
     submit("loop_top_level", {"vee_answer": "while True:\n    pass\n\n" + answers["vee_answer"]})
     submit("loop_in_function", {"exp_so3_answer": EXP_ENDLESS})
+    stubborn = "while True:\n    try:\n        while True:\n            pass\n"
+    stubborn += "    except KeyboardInterrupt:\n        pass\n\n"
+    submit("loop_ignoring_interrupts", {"vee_answer": stubborn + answers["vee_answer"]})
     big = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
     submit("huge_output", {"hat_answer": big + answers["hat_answer"]})
     submit("exception_at_top", edit=first_cell("raise RuntimeError('at the top')"))
@@ -548,6 +551,17 @@ def test_top_level_endless_loop_is_interrupted_and_costs_only_what_it_broke(batc
         batch, "loop_top_level", earned=["hat", "exp_so3", "verify_lemma"], zero=["vee", "log_so3"]
     )
     assert "vee_answer ran past the cell time limit" in report_lines(batch, "loop_top_level")
+
+
+def test_endless_loop_that_catches_the_interrupt_credits_only_the_cells_before_it(batch) -> None:
+    assert_functions(
+        batch,
+        "loop_ignoring_interrupts",
+        earned=["hat"],
+        zero=["vee", "exp_so3", "log_so3", "verify_lemma"],
+    )
+    lines = report_lines(batch, "loop_ignoring_interrupts")
+    assert "the kernel stopped responding in vee_answer" in lines
 
 
 def test_endless_loop_in_a_function_costs_only_that_function(batch) -> None:
