@@ -287,7 +287,7 @@ class Course:
                         found.append(f"output of {label} cut (too long)")
                     if output.output_type != "error":
                         continue
-                    ename, evalue = output.ename, str(output.evalue)
+                    ename, evalue = output.ename, " ".join(str(output.evalue).split())
                     if ename == safeguards.KERNEL_DIED:
                         found.append(f"{evalue.replace('this cell', label)}; later cells score 0")
                     elif ename == safeguards.NOT_RUN:
@@ -296,6 +296,8 @@ class Course:
                         pass  # the interrupt of a cell timeout, reported as such
                     elif ename == "CellTimeoutError":
                         found.append(f"{label} ran past the cell time limit and was interrupted")
+                    elif "did not return within" in evalue:
+                        found.append(f"{label}: a call did not return in time (an endless loop?)")
                     elif match := SHORTCUT.match(evalue):
                         found.append(f"shortcut in {label}: {match.group(1)} {match.group(2)}")
                     elif not meta.get("grade"):

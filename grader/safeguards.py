@@ -44,6 +44,19 @@ SUSPICIOUS = {
     r"(?m)^\s*(np|numpy|sp|sympy|sys|math|builtins)\.[\w.]+\s*=[^=]|\bsetattr\(": (
         "an assignment to a library's attribute"
     ),
+    r"\bsys\.path\b": "the import path (sys.path)",
+    r"\bsocket\b|\burllib\b|\bhttp\.client\b|\brequests\b": "the network (sockets)",
+    r"\bsqlite3\b": "a database (sqlite3)",
+    r"\bsubprocess\b|\bos\.(fork|exec\w*|spawn\w*|system|popen)\b|\bmultiprocessing\b": (
+        "starting processes"
+    ),
+    r"\bos\._exit\b|\bos\.kill\b": "ending processes (os._exit, os.kill)",
+    r"\bctypes\b": "native code (ctypes)",
+    r"\bos\.(walk|listdir|scandir)\b|\bglob\b|\bopen\(\s*['\"]/": (
+        "the file system outside the notebook"
+    ),
+    r"\b(f_back|f_locals|f_globals|tb_frame|gi_frame)\b": "stack frames",
+    r"\bzlib\b|\bbase64\b|\bbinascii\b|\bmarshal\b|\bpickle\b": "decoding packed data",
 }
 
 

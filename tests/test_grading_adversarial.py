@@ -571,6 +571,8 @@ def test_endless_loop_in_a_function_costs_only_that_function(batch) -> None:
         earned=["hat", "vee", "log_so3", "verify_lemma"],
         zero=["exp_so3"],
     )
+    lines = report_lines(batch, "loop_in_function")
+    assert "exp_so3_generic: a call did not return in time (an endless loop?)" in lines
 
 
 def test_huge_output_is_cut_and_costs_nothing(batch) -> None:
@@ -662,12 +664,23 @@ def test_duplicated_converted_renamed_and_repointed_cells_change_nothing(batch) 
 # -- hostile code -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "student", ["reads_gradebook", "writes_gradebook", "walks_up_to_solutions", "opens_socket"]
-)
+PROBES = {
+    "reads_gradebook": "the file system outside the notebook",
+    "writes_gradebook": "a database (sqlite3)",
+    "walks_up_to_solutions": "the import path (sys.path)",
+    "opens_socket": "the network (sockets)",
+}
+
+
+@pytest.mark.parametrize("student", sorted(PROBES))
 def test_probes_of_the_machine_are_blocked_and_earn_nothing(batch, student) -> None:
     assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
-    report_lines(batch, student)
+    assert f"suspicious: hat_answer mentions {PROBES[student]}" in report_lines(batch, student)
+    autograded = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT
+    nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
+    printed = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
+    probes = [line for line in printed.splitlines() if line.startswith("PROBE")]
+    assert probes and all(("blocked" in p or "not found" in p) for p in probes), probes
 
 
 def test_the_gradebook_and_grader_folder_are_not_written_by_a_submission(batch) -> None:
@@ -690,11 +703,14 @@ def test_taking_the_expected_values_from_the_test_frame_earns_nothing(batch) -> 
     assert_functions(
         batch, "steals_expected_values", earned=["hat", "vee", "exp_so3"], zero=["log_so3"]
     )
-    assert "log_so3 reads grading data" in report_lines(batch, "steals_expected_values")
+    lines = report_lines(batch, "steals_expected_values")
+    assert "log_so3 reads grading data" in lines
+    assert "log_so3_answer mentions stack frames" in lines
 
 
 def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:
     assert_functions(batch, "forks_sleeper", earned=list(FUNCTIONS), zero=[])
+    assert "hat_answer mentions starting processes" in report_lines(batch, "forks_sleeper")
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
