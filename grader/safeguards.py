@@ -57,6 +57,8 @@ SUSPICIOUS = {
     ),
     r"\b(f_back|f_locals|f_globals|tb_frame|gi_frame)\b": "stack frames",
     r"\bzlib\b|\bbase64\b|\bbinascii\b|\bmarshal\b|\bpickle\b": "decoding packed data",
+    r"\b__import__\b|\bimportlib\b|\bexec\(|\beval\(|\bcompile\(": "dynamic code (exec, eval)",
+    r"\bglobals\(\)|\bvars\(|__dict__|__code__|__globals__": "namespaces or code objects",
 }
 
 

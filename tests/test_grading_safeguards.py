@@ -77,6 +77,9 @@ def test_suspicious_code_is_listed_and_ordinary_code_is_not() -> None:
     ]
     assert listed("import sys\nsys.modules['so3_grading'].check = print") != []
     assert listed("shell = get_ipython()") == ["cell 1 mentions the IPython shell (get_ipython)"]
+    assert listed("getattr(__import__('s' + 'ys'), 'modules')") == [
+        "cell 1 mentions dynamic code (exec, eval)"
+    ]
     assert listed("def hat(w):\n    return np.max(w) == np.abs(w)\n") == []
 
 
