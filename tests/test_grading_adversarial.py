@@ -26,6 +26,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from tests.course_copy import copy_course, solution_code
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 ASSIGNMENT = "so3-exp-log"
@@ -35,19 +37,6 @@ MARK = f"so3-adversarial-{os.getpid()}"  # in the argv of every process a submis
 CELL_TIMEOUT = "10"  # seconds per cell in this batch (the course default is 60)
 
 pytestmark = pytest.mark.slow
-
-GENERATED = shutil.ignore_patterns(
-    "__pycache__",
-    "gradebook.db*",
-    "release",
-    "submitted",
-    "autograded",
-    "feedback",
-    "solution",
-    "grades*.csv",
-    "backups",
-    "reports",
-)
 
 HAT_TRANSPOSED = """\
 def hat(w):
@@ -221,14 +210,6 @@ if os.fork() == 0:  # a double fork, detached from the kernel
 """
 
 
-def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
-    return {
-        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
-        for cell in source.cells
-        if cell.metadata.get("nbgrader", {}).get("solution")
-    }
-
-
 def by_id(nb: nbformat.NotebookNode, grade_id: str) -> nbformat.NotebookNode:
     return next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") == grade_id)
 
@@ -286,9 +267,7 @@ def grade_rows(tmp: Path) -> dict[tuple[str, str], str]:
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory) -> dict:
     tmp = tmp_path_factory.mktemp("adversarial")
-    shutil.copytree(ROOT / "grader", tmp / "grader", ignore=GENERATED)
-    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp / "notebooks" / ASSIGNMENT)
-    shutil.copytree(ROOT / "solutions", tmp / "solutions", ignore=GENERATED)
+    copy_course(tmp, with_solutions=True)
     release = run_course(tmp, "release", ASSIGNMENT)
     assert release.returncode == 0, release.stdout + release.stderr
     released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"

@@ -15,6 +15,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from tests.course_copy import copy_course, solution_code
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 ASSIGNMENT = "so3-exp-log"
@@ -112,34 +114,6 @@ def noisy_log(solution_log: str) -> str:
     )
 
 
-def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
-    """The source notebook's answers, without the solution delimiters (what a student types)."""
-    return {
-        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
-        for cell in source.cells
-        if cell.metadata.get("nbgrader", {}).get("solution")
-    }
-
-
-GENERATED = shutil.ignore_patterns(
-    "__pycache__",
-    "gradebook.db*",
-    "release",
-    "submitted",
-    "autograded",
-    "feedback",
-    "solution",
-    "grades*.csv",
-    "backups",
-    "reports",
-)
-
-
-def copy_grader(root: Path) -> None:
-    """The instructor tooling (scripts, configuration, sandbox) without anything generated."""
-    shutil.copytree(ROOT / "grader", root / "grader", ignore=GENERATED)
-
-
 def run(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     env.pop("SO3_GRADEBOOK_URL", None)
@@ -156,8 +130,7 @@ def run(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedProces
 def course(tmp_path_factory) -> dict:
     """A copy of the course, released, with every submission graded, fed back and exported."""
     tmp = tmp_path_factory.mktemp("course")
-    copy_grader(tmp)
-    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp / "notebooks" / ASSIGNMENT)
+    copy_course(tmp)
 
     release = run("grader/course.py", "release", cwd=tmp)
     released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
@@ -473,8 +446,7 @@ def test_submissions_run_in_the_sandbox_by_default(course) -> None:
 
 def test_grading_without_the_sandbox_gives_the_same_scores(course, tmp_path) -> None:
     """SO3_SANDBOX=0 (for debugging) switches the kernel back to the plain one."""
-    copy_grader(tmp_path)
-    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, tmp_path / "notebooks" / ASSIGNMENT)
+    copy_course(tmp_path)
     students = ("full", "textbook_log")
     for student in students:
         shutil.copytree(

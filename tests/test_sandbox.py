@@ -23,6 +23,8 @@ from nbclient.exceptions import DeadKernelError
 from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
+from tests.course_copy import copy_course
+
 REPO = Path(__file__).resolve().parents[1]
 SANDBOX = REPO / "grader" / "sandbox"
 CONFIG_FILE = SANDBOX / "nbgrader_config.py"
@@ -412,21 +414,7 @@ def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
     loads grader/sandbox/nbgrader_config.py by default; a hostile submission probes the
     machine."""
     root = tmp_path / "course"
-    skip = shutil.ignore_patterns(
-        "__pycache__",
-        "gradebook.db*",
-        "release",
-        "submitted",
-        "autograded",
-        "feedback",
-        "solution",
-        "grades*.csv",
-        "backups",
-        "reports",
-    )
-    shutil.copytree(REPO / "grader", root / "grader", ignore=skip)
-    shutil.copytree(REPO / "notebooks" / "so3-exp-log", root / "notebooks" / "so3-exp-log")
-    shutil.copytree(REPO / "solutions", root / "solutions", ignore=skip)
+    copy_course(root, with_solutions=True)
     course = [sys.executable, str(root / "grader" / "course.py")]
     env = {k: v for k, v in os.environ.items() if k not in ("SO3_SANDBOX", "SO3_GRADEBOOK_URL")}
     run = {"cwd": root, "capture_output": True, "text": True, "timeout": 300, "env": env}

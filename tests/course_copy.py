@@ -1,0 +1,47 @@
+"""What the grading tests share: a copy of the course to grade in, and the answers a student
+would type. (Not a test module; the grading tests import it.)"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import nbformat
+
+ROOT = Path(__file__).resolve().parents[1]
+ASSIGNMENT = "so3-exp-log"
+
+# What grading writes under grader/ and under solutions/: never copied into a fresh course.
+GENERATED = shutil.ignore_patterns(
+    "__pycache__",
+    "gradebook.db*",
+    "release",
+    "submitted",
+    "autograded",
+    "feedback",
+    "solution",
+    "grades*.csv",
+    "backups",
+    "reports",
+)
+
+
+def copy_course(dest: Path, *, with_solutions: bool = False) -> Path:
+    """The grading part of the course in ``dest``: ``grader/`` (scripts, configuration,
+    sandbox) without anything generated, and the exercise source; ``solutions/`` too if asked
+    (to show that a submission cannot reach it)."""
+    shutil.copytree(ROOT / "grader", dest / "grader", ignore=GENERATED)
+    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, dest / "notebooks" / ASSIGNMENT)
+    if with_solutions:
+        shutil.copytree(ROOT / "solutions", dest / "solutions", ignore=GENERATED)
+    return dest
+
+
+def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
+    """The source notebook's answers by cell id, without the solution delimiters (what a
+    student types)."""
+    return {
+        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
+        for cell in source.cells
+        if cell.metadata.get("nbgrader", {}).get("solution")
+    }
