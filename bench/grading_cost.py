@@ -301,36 +301,36 @@ def _execute_in_subprocess(path: Path) -> subprocess.Popen:
     )
 
 
-def floor(course: Path, runs: int) -> Floor:
-    """The floor: the first autograded notebook of ``course`` executed by nbclient."""
+def floor_samples(course: Path, runs: int) -> dict[str, list[float]]:
+    """Timings of the floor and its variants, ``runs`` of each, on the first autograded
+    notebook of ``course``."""
     graded = sorted((course / "grader" / "autograded").glob(f"*/{ASSIGNMENT}/{NOTEBOOK}.ipynb"))
     if not graded:
         raise RuntimeError("no autograded notebook to execute")
+    samples: dict[str, list[float]] = {k: [] for k in ("plain", "sandboxed", "kernel", "1", "2")}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{NOTEBOOK}.ipynb"
         shutil.copy(graded[0], path)
         _execute(path)  # warm-up: file caches, bytecode
-        seconds = statistics.median(_execute(path) for _ in range(runs))
-        sandboxed = statistics.median(_execute_sandboxed(path, course) for _ in range(runs))
-        kernel = statistics.median(_kernel_start() for _ in range(runs))
-        # One execution in its own process, then two at once (interpreter start included).
-        times: dict[int, list[float]] = {1: [], 2: []}
         for _ in range(runs):
+            samples["plain"].append(_execute(path))
+            samples["sandboxed"].append(_execute_sandboxed(path, course))
+            samples["kernel"].append(_kernel_start())
+            # One execution in its own process, then two at once (interpreter start included).
             for count in (1, 2):
                 start = time.perf_counter()
                 procs = [_execute_in_subprocess(path) for _ in range(count)]
                 codes = [p.wait(timeout=600) for p in procs]
-                times[count].append((time.perf_counter() - start) / count)
+                samples[str(count)].append((time.perf_counter() - start) / count)
                 if any(codes):
                     raise RuntimeError(f"execution in a subprocess failed with exit codes {codes}")
-    return Floor(
-        seconds,
-        sandboxed,
-        kernel,
-        runs,
-        statistics.median(times[1]),
-        statistics.median(times[2]),
-    )
+    return samples
+
+
+def floor(samples: dict[str, list[float]]) -> Floor:
+    """Medians of the samples."""
+    m = {k: statistics.median(v) for k, v in samples.items()}
+    return Floor(m["plain"], m["sandboxed"], m["kernel"], len(samples["plain"]), m["1"], m["2"])
 
 
 @dataclass
@@ -382,20 +382,26 @@ def parallel_autograde(n: int, processes: int, workdir: Path) -> Parallel:
 
 def grading(sizes: list[int], floor_runs: int, parallel: int) -> dict:
     """Autograde at each size (default configuration) and at the largest without the sandbox,
-    the floor, and two nbgrader processes at once on ``parallel`` submissions (0: not run)."""
+    two nbgrader processes at once on ``parallel`` submissions (0: not run), and the floor,
+    whose runs are split between before and after the batches (the load of a shared machine
+    changes)."""
     with tempfile.TemporaryDirectory(prefix="bench-grading-") as tmp:
         results = []
         first_course = None
+        samples: dict[str, list[float]] = {}
         for n in sizes:
             result, course = autograde(n, Path(tmp))
             results.append(result)
-            if first_course is None:
+            if first_course is None:  # half of the floor runs before the batches, half after
                 first_course = course
+                samples = floor_samples(course, (floor_runs + 1) // 2)
         unsandboxed, _ = autograde(max(sizes), Path(tmp), sandbox=False)
         both = parallel_autograde(parallel, 2, Path(tmp)) if parallel else None
+        for key, values in floor_samples(first_course, floor_runs // 2).items():
+            samples[key] += values
         return {
             "results": results,
             "unsandboxed": unsandboxed,
-            "floor": floor(first_course, floor_runs),
+            "floor": floor(samples),
             "parallel": both,
         }

@@ -330,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     submissions = args.submissions or ([1] if smoke else [1, 10, GRADING_GOAL_AT])
     runs = 5 if smoke else 7
     samples = 10 if smoke else 300
-    floor_runs = 1 if smoke else 3
+    floor_runs = 1 if smoke else 6
     output = args.output if args.output or smoke else BENCH / "RESULTS.md"
 
     header = machine()
@@ -365,12 +365,14 @@ def main(argv: list[str] | None = None) -> int:
     if output is not None:
         total = time.perf_counter() - started
         command = "bench/run.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
         page = [
             "# Benchmark results",
             "",
             f"Written by `{command.strip()}` ({total:.0f} s). Machine:",
             "",
             *header,
+            f"- Load average (1, 5, 15 min) at the end: {load}",
             "",
             text,
         ]
