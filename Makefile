@@ -8,6 +8,9 @@ STAMP      := $(VENV)/.requirements-installed
 ASSIGNMENT ?= so3-exp-log
 DEBS       := chromium bubblewrap
 JB_FLAGS   := -W -n --keep-going
+# Two workers (the machines have 2 cores); a test module stays on one worker, so its
+# module-scoped fixtures (one autograde batch each) run once.
+PYTEST_FLAGS ?= -n 2 --dist loadfile
 
 .PHONY: help venv debs book book-clean test lint release autograde feedback grades bench clean
 
@@ -49,7 +52,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check solutions tests grader bench
 
 test: $(STAMP) debs lint book
-	$(PY) -m pytest
+	$(PY) -m pytest $(PYTEST_FLAGS)
 
 release: $(STAMP)
 	$(PY) grader/course.py release $(ASSIGNMENT)

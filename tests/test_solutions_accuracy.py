@@ -197,7 +197,7 @@ def test_exp_matches_mpmath_and_scipy_on_edge_cases(record_property) -> None:
         assert abs(np.linalg.det(R[i]) - 1.0) <= 4e-15
         # second oracle: SciPy agrees to its own accuracy (both are within 2e-15 of mpmath)
         assert np.linalg.norm(R[i] - R_scipy[i]) <= 4e-15
-    record_property("exp_max_error_by_regime", worst)
+    record_property("exp_max_error_by_regime", {k: float(v) for k, v in worst.items()})
     print("exp max Frobenius error by regime:", {k: f"{v:.2e}" for k, v in worst.items()})
 
 
@@ -261,7 +261,7 @@ def test_log_matches_mpmath_on_edge_cases(record_property) -> None:
     for i, (name, tau, R) in enumerate(LOG_MATRICES):
         _check_log(ws[i], R, f"axis {name}, angle {tau!r}", worst)
         assert np.linalg.norm(ws[i]) <= math.pi * (1 + 4e-16)  # angle in [0, pi], to rounding
-    record_property("log_max_error_by_regime", worst)
+    record_property("log_max_error_by_regime", {k: float(v) for k, v in worst.items()})
     print("log max error by regime:", {k: f"{v:.2e}" for k, v in worst.items()})
 
 
