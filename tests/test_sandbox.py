@@ -4,6 +4,7 @@ grader/sandbox/nbgrader_config.py. Requires bubblewrap (`make debs`)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -460,3 +461,64 @@ def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
     assert probes[4][0] == "init" and Path(probes[4][1]).name == "bwrap"
     assert (submitted / notebook.name).read_bytes() == before
     assert gradebook.read_bytes() != gradebook_before  # nbgrader itself recorded the grades
+
+
+def test_scipy_is_hidden_numpy_sympy_mpmath_ipython_are_not(kernel: Kernel) -> None:
+    import scipy.linalg  # noqa: F401  (importable on the host ...)
+
+    base_site = Path(sys.base_prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    attempts = {
+        "import scipy": "import scipy",
+        "import scipy.linalg": "import scipy.linalg",
+        "Rotation": "from scipy.spatial.transform import Rotation",
+        # ... not from the base interpreter's copy either, with its folder first on the path.
+        "base": f"import sys\nsys.path.insert(0, {str(base_site / 'site-packages')!r})\n"
+        "import scipy.linalg",
+    }
+    for name, code in attempts.items():
+        out, error = kernel.run(code)
+        assert error == "ImportError", name
+    out, error = kernel.run(
+        "import importlib.metadata as md, numpy, sympy, mpmath, IPython\n"
+        "print(numpy.__version__ == md.version('numpy'))\n"
+        "print(sympy.__version__ == md.version('sympy'))\n"
+        "print(len(md.entry_points(group='console_scripts')) > 0, md.version('scipy'))\n"
+        "import os, scipy\n"
+    )
+    assert error == "ImportError"
+    assert out.split() == ["True", "True", "True", "None"]
+    out, error = kernel.run(
+        "import os, sys\n"
+        "site = [p for p in sys.path if p.endswith('site-packages')][-1]\n"
+        "print(os.listdir(os.path.join(site, 'scipy')), os.listdir(site + '/scipy.libs'))\n"
+        "open(os.path.join(site, 'scipy', 'linalg.py'), 'w')"
+    )
+    assert error in {"OSError", "PermissionError"}  # read-only
+    assert out.splitlines()[0] == "['__init__.py'] []"
+
+
+def _launch_module():
+    spec = importlib.util.spec_from_file_location("grader_sandbox_launch", LAUNCHER)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_hidden_packages_setting_and_paths(monkeypatch: pytest.MonkeyPatch) -> None:
+    launch = _launch_module()
+    monkeypatch.delenv("GRADER_SANDBOX_HIDE", raising=False)
+    assert launch.hidden_from_env() == launch.HIDDEN_PACKAGES == ("scipy",)
+    monkeypatch.setenv("GRADER_SANDBOX_HIDE", " scipy, sklearn ,")
+    assert launch.hidden_from_env() == ("scipy", "sklearn")
+    monkeypatch.setenv("GRADER_SANDBOX_HIDE", "")
+    assert launch.hidden_from_env() == ()
+    monkeypatch.setenv("GRADER_SANDBOX_HIDE", "scipy/linalg")
+    with pytest.raises(launch.SandboxError, match="import names"):
+        launch.hidden_from_env()
+    import scipy
+
+    installed = Path(scipy.__file__).parent
+    hidden = launch.hidden_paths(("scipy",), launch.package_dirs())
+    names = {path.name for path in hidden if path.parent == installed.parent}
+    assert {"scipy", "scipy.libs", f"scipy-{scipy.__version__}.dist-info"} <= names
+    assert not [p for p in hidden if not p.name.startswith("scipy")]  # numpy, scipy_foo... stay

@@ -13,6 +13,8 @@ What the kernel gets (see README.md for what this does and does not guarantee):
 - its own network, pid, ipc and uts namespaces (no network at all, only its own processes);
 - read-only ``/usr``, the virtual environment (``sys.prefix``) and the base interpreter
   (``sys.base_prefix``); a private, size-limited ``/tmp``; nothing else of the host's files;
+- the packages of ``HIDDEN_PACKAGES`` (SciPy) covered by read-only stubs: importing them raises
+  ImportError, whichever copy (virtual environment, base interpreter, /usr) is on the path;
 - a *scratch copy* of its working directory, bound read-write at the original path; the original
   folder is never written;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
@@ -22,7 +24,8 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_CPU_SECONDS`` [120], ``GRADER_SANDBOX_MEMORY_BYTES`` [2 GiB],
 ``GRADER_SANDBOX_NPROC`` [64], ``GRADER_SANDBOX_FSIZE_BYTES`` [128 MiB],
 ``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
-``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher).
+``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
+``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing).
 
 Only the standard library is used: this runs in the grading process's interpreter.
 """
@@ -39,6 +42,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -46,6 +50,13 @@ PORT_NAMES = ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port
 TMP_PREFIX = "grader-sandbox-"
 GIB = 1024**3
 MIB = 1024**2
+# Import names of the packages the kernel must not import (the exercise forbids SciPy). Every
+# copy that the kernel could reach (the virtual environment, the base interpreter, Debian's and
+# /usr/local's dist-packages) is covered by a read-only stub; GRADER_SANDBOX_HIDE overrides it.
+HIDDEN_PACKAGES = ("scipy",)
+HIDDEN_STUB = (
+    "raise ImportError({name!r} + ' is not available in the grading sandbox', name={name!r})\n"
+)
 
 
 class SandboxError(RuntimeError):
@@ -76,6 +87,53 @@ def limits_from_env() -> dict[str, int]:
         "tmp": _int_env("GRADER_SANDBOX_TMP_BYTES", 256 * MIB),
         "copy_max": _int_env("GRADER_SANDBOX_COPY_MAX_BYTES", 256 * MIB),
     }
+
+
+def hidden_from_env() -> tuple[str, ...]:
+    """Import names to hide: ``GRADER_SANDBOX_HIDE`` (comma separated; empty hides nothing), or
+    ``HIDDEN_PACKAGES`` when it is not set."""
+    raw = os.environ.get("GRADER_SANDBOX_HIDE")
+    if raw is None:
+        return HIDDEN_PACKAGES
+    names = tuple(name.strip() for name in raw.split(",") if name.strip())
+    for name in names:
+        if not name.isidentifier():
+            raise SandboxError(
+                f"GRADER_SANDBOX_HIDE must list top-level import names, got {name!r}"
+            )
+    return names
+
+
+def package_dirs() -> list[Path]:
+    """Folders of installed Python packages that the kernel's file system view contains."""
+    roots = [Path(sys.prefix), Path(sys.base_prefix), Path("/usr"), Path("/usr/local")]
+    found: list[Path] = []
+    for root in roots:
+        for pattern in ("lib/python3*/site-packages", "lib/python3*/dist-packages"):
+            found += sorted(root.glob(pattern))
+        found += sorted(root.glob("lib/python3/dist-packages"))
+    unique: list[Path] = []
+    for folder in found:
+        if folder.is_dir() and folder.resolve() not in unique:
+            unique.append(folder.resolve())
+    return unique
+
+
+def hidden_paths(names: tuple[str, ...], dirs: list[Path]) -> list[Path]:
+    """The installed files of ``names`` in ``dirs``: the package or module itself, its
+    ``.libs`` folder of bundled shared libraries and its ``dist-info`` / ``egg-info``."""
+    paths: list[Path] = []
+    for folder in dirs:
+        for entry in sorted(folder.iterdir()):
+            for name in names:
+                base = entry.name
+                if (
+                    base == name
+                    or base.startswith(name + ".")
+                    or (base.startswith(name + "-") and base.endswith((".dist-info", ".egg-info")))
+                ):
+                    paths.append(entry)
+    return paths
 
 
 def _tool(name: str) -> str:
@@ -218,6 +276,40 @@ def _python_binds(made: set[str]) -> list[str]:
     return args
 
 
+def make_stubs(stub_root: Path, names: tuple[str, ...]) -> None:
+    """Stubs to mount over hidden packages, readable by anyone: per name a package whose
+    ``__init__.py`` raises ImportError, plus an empty folder and an empty file."""
+    stub_root.mkdir(mode=0o755)
+    (stub_root / "empty").mkdir(mode=0o555)
+    (stub_root / "empty-file").write_text("")
+    for name in names:
+        package = stub_root / "packages" / name
+        package.mkdir(parents=True, mode=0o755)
+        (package / "__init__.py").write_text(HIDDEN_STUB.format(name=name))
+        (stub_root / "modules").mkdir(mode=0o755, exist_ok=True)
+        (stub_root / "modules" / f"{name}.py").write_text(HIDDEN_STUB.format(name=name))
+    for path in stub_root.rglob("*"):
+        path.chmod(0o555 if path.is_dir() else 0o444)
+    stub_root.chmod(0o555)
+
+
+def _hide_binds(hidden: Sequence[Path], names: tuple[str, ...], stub_root: Path) -> list[str]:
+    """Read-only stubs over the hidden packages: the package folder (or module file) becomes
+    one that raises ImportError, everything else of it an empty folder or file."""
+    args: list[str] = []
+    for path in hidden:
+        if path.name in names and path.is_dir():
+            source = stub_root / "packages" / path.name
+        elif path.is_dir():
+            source = stub_root / "empty"
+        elif path.name.split(".")[0] in names and path.suffix in (".py", ".so", ".pyc"):
+            source = stub_root / "modules" / f"{path.name.split('.')[0]}.py"
+        else:
+            source = stub_root / "empty-file"
+        args += ["--ro-bind", str(source), str(path)]
+    return args
+
+
 def build_command(
     *,
     bwrap: str,
@@ -229,6 +321,9 @@ def build_command(
     limits: dict[str, int],
     uid: int | None,
     extra: list[str],
+    hidden: Sequence[Path] = (),
+    hidden_names: tuple[str, ...] = (),
+    stub_root: Path | None = None,
 ) -> list[str]:
     """The full bwrap command line; ``uid`` is set when the launcher runs as root."""
     ipc_dir = os.path.dirname(info["ip"])
@@ -245,6 +340,8 @@ def build_command(
     # After /tmp, so that a virtual environment under /tmp stays visible.
     made = {"/", "/usr", "/proc", "/dev", "/tmp"}
     cmd += _python_binds(made)
+    if hidden:
+        cmd += _hide_binds(hidden, hidden_names, stub_root)
     cmd += _bind("--bind", str(ipc_host_dir), ipc_dir, made)
     cmd += _bind("--bind", str(work_copy), str(workdir), made)
     # The root tmpfs that holds the mount points: read-only (not recursive: /tmp stays writable).
@@ -311,6 +408,7 @@ def run(connection_file: Path, extra: list[str]) -> int:
     _end_with_parent()
     bwrap = _tool("bwrap")
     limits = limits_from_env()
+    hidden_names = hidden_from_env()
     info = read_connection(connection_file)
     workdir = Path.cwd().resolve()
     check_workdir(workdir)
@@ -335,6 +433,9 @@ def run(connection_file: Path, extra: list[str]) -> int:
         connection_copy.chmod(0o600)
         work_copy = top / "work"
         shutil.copytree(workdir, work_copy, symlinks=True, ignore=_only_plain_files)
+        hidden = hidden_paths(hidden_names, package_dirs())
+        stub_root = top / "stubs"
+        make_stubs(stub_root, hidden_names)
         if uid is not None:
             _chown_tree(ipc_host, uid, uid)
             _chown_tree(work_copy, uid, uid)
@@ -354,6 +455,9 @@ def run(connection_file: Path, extra: list[str]) -> int:
             limits=limits,
             uid=uid,
             extra=extra,
+            hidden=hidden,
+            hidden_names=hidden_names,
+            stub_root=stub_root,
         )
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
 
