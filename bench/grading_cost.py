@@ -61,7 +61,8 @@ def _course_py(course: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 def copy_course(dest: Path) -> Path:
-    """The grading part of the course (grader/ without generated files, the exercise source)."""
+    """The grading part of the course: grader/ without generated files, the exercise source and
+    solutions/ (the grader computes the expected values with it)."""
     generated = {"release", "submitted", "autograded", "feedback", "solution", "__pycache__"}
     shutil.copytree(
         ROOT / "grader",
@@ -71,6 +72,9 @@ def copy_course(dest: Path) -> Path:
         ],
     )
     shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, dest / "notebooks" / ASSIGNMENT)
+    shutil.copytree(
+        ROOT / "solutions", dest / "solutions", ignore=shutil.ignore_patterns("__pycache__")
+    )
     return dest
 
 

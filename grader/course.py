@@ -292,6 +292,8 @@ class Course:
                         found.append(f"{evalue.replace('this cell', label)}; later cells score 0")
                     elif ename == safeguards.NOT_RUN:
                         not_run += 1
+                    elif ename == safeguards.REJECTED:
+                        found.append(f"{label}: {evalue}"[:300])
                     elif ename == "KeyboardInterrupt":
                         pass  # the interrupt of a cell timeout, reported as such
                     elif ename == "CellTimeoutError":

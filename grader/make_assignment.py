@@ -2,9 +2,12 @@
 
 This script is the one place the notebook ``notebooks/so3-exp-log/so3_exp_log.ipynb`` comes
 from: cell texts, nbgrader cell metadata (solution, locked, grade cells with points and
-grade ids) and the hidden tests. The expected values of the hidden tests are computed here
-with the reference module ``solutions`` and embedded as base64 text of zlib-compressed ``.npy``
-arrays, so the student's kernel never imports or reads ``solutions``.
+grade ids) and the hidden tests. It is also the grader's catalogue of the graded tests
+(``all_tests``): a hidden test cell holds only its inputs (base64 text of zlib-compressed
+``.npy`` arrays) and sends what the student's function returns to the grader; the grader
+(``safeguards.CompareResults``) computes the expected values with the reference module
+``solutions`` and compares, outside the student's kernel, with the tolerances and hints kept
+here. Neither the expected values nor the verdicts of the SymPy part are in the notebook.
 
     python grader/make_assignment.py            # (re)write the source notebook
     python grader/make_assignment.py --check    # exit 1 if the committed notebook is stale
@@ -20,9 +23,10 @@ import re
 import sys
 import zlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
+import checks
 import nbformat
 import numpy as np
 
@@ -53,18 +57,21 @@ def unpack(text: str) -> np.ndarray:
 # Cell texts
 # --------------------------------------------------------------------------------------------
 
-HELPERS = '''\
-"""Grading helpers (read-only). They call your functions and compare what they return; they
-contain no solution. Each call of one of your functions may take at most CALL_TIME_LIMIT
-seconds. Warnings and text printed to stderr inside your functions are captured here, so they
-cannot fail a test by themselves (NaN, an exception or a wrong number does). A call that uses a
-library routine doing the job of the exercise (SciPy's expm/logm, scipy.spatial.transform's
-Rotation, SymPy's Matrix.exp/log) fails the test, however the routine was imported."""
+HELPERS_HEAD = """\
+\"\"\"Grading helpers (read-only). They call your functions and compare what they return; they
+contain no solution and no expected value of a graded test. Each call of one of your functions
+may take at most CALL_TIME_LIMIT seconds. Warnings and text printed to stderr inside your
+functions are captured here, so they cannot fail a test by themselves (NaN, an exception or a
+wrong number does). A call that uses a library routine doing the job of the exercise (SciPy's
+expm/logm, scipy.spatial.transform's Rotation, mpmath's expm/logm, SymPy's Matrix.exp/log or
+Quaternion) fails the test, however the routine was imported.
+
+The visible tests compare here, in your kernel. The graded (hidden) tests only call your
+functions and send what they return to the grader, which compares it with the reference
+outside this notebook.\"\"\"
 
 import base64
-import binascii
 import contextlib
-import gc
 import io
 import os
 import signal
@@ -79,7 +86,9 @@ import numpy as np
 import sympy as sp
 
 CALL_TIME_LIMIT = 2.0  # seconds per call of one of your functions
+"""
 
+HELPERS_TAIL = '''
 
 class CheckError(AssertionError):
     """A failed check, shown as one message (no traceback)."""
@@ -100,31 +109,6 @@ def unpack(text):
     """base64 text of a zlib-compressed .npy file -> float64 array."""
     raw = zlib.decompress(base64.b64decode(text))
     return np.load(io.BytesIO(raw), allow_pickle=False)
-
-
-class _Sealed:
-    """Expected values that check opens only after the calls of the student's function."""
-
-    __slots__ = ("_text",)
-
-    def __init__(self, text):
-        self._text = text
-
-    def open(self):
-        return unpack(self._text)
-
-
-def sealed(text):
-    """Packed expected values (as for unpack), opened by check after the calls."""
-    return _Sealed(text)
-
-
-def _show(x):
-    """An input, printed so that it can be pasted back (shortest round-trip digits)."""
-    text = np.array2string(
-        np.asarray(x), separator=", ", floatmode="unique", prefix="np.array(", max_line_width=100
-    )
-    return f"np.array({text})"
 
 
 @contextlib.contextmanager
@@ -153,6 +137,8 @@ _SHORTCUT_FILES = (
     (os.path.join("scipy", "sparse", "linalg", "_expm_multiply"), "scipy.sparse.linalg"),
     (os.path.join("scipy", "sparse", "linalg", "_matfuncs"), "scipy.sparse.linalg"),
     (os.path.join("scipy", "spatial", "transform") + os.sep, "scipy.spatial.transform"),
+    (os.path.join("mpmath", "matrices", "calculus"), "mpmath"),
+    (os.path.join("sympy", "algebras", "quaternion"), "SymPy's Quaternion"),
 )
 _SHORTCUT_ATTRIBUTES = {
     "scipy.linalg": ("expm", "logm", "funm", "expm_frechet", "sqrtm", "cosm", "sinm"),
@@ -162,17 +148,6 @@ _SHORTCUT_ATTRIBUTES = {
     "scipy.spatial.transform._rotation": ("Rotation",),
 }
 _SYMPY_MATRIX = os.path.join("sympy", "matrices") + os.sep
-# What a function would need to read the expected values or the test's own variables.
-_DATA_READERS = (
-    zlib.decompress,
-    zlib.decompressobj,
-    binascii.a2b_base64,
-    sys._getframe,
-    sys._current_frames,
-    gc.get_objects,
-    gc.get_referrers,
-    gc.get_referents,
-)
 
 
 def _shortcut_of(code):
@@ -182,6 +157,8 @@ def _shortcut_of(code):
         if fragment in filename:
             if package == "scipy.spatial.transform":
                 return f"{package}.{code.co_qualname}"
+            if package == "SymPy's Quaternion":
+                return package
             return f"{package}.{code.co_name}"
     if _SYMPY_MATRIX in filename and code.co_name in ("exp", "log"):
         return f"SymPy's Matrix.{code.co_name}"
@@ -240,9 +217,6 @@ def _no_shortcuts(func, found):
             if label is not None:
                 found.append(f"calls {label}")
                 raise _Shortcut(label)
-        elif event == "c_call" and any(arg is reader for reader in _DATA_READERS):
-            found.append(f"reads grading data ({arg.__module__}.{arg.__name__})")
-            raise _Shortcut(arg.__name__)
 
     try:
         for (owner, name), value in originals.items():
@@ -264,36 +238,17 @@ def _no_shortcuts(func, found):
                 namespace[key] = value
 
 
-# The file name the kernel gives this cell: code of the notebook's cells has it too.
-_CELL_FILE = sys._getframe(0).f_code.co_filename
-
-
-def _runs_notebook_code(frame):
-    """True if a frame of the notebook's own code is on this stack (another thread's)."""
-    folder = os.path.dirname(_CELL_FILE)
-    while frame is not None:
-        name = frame.f_code.co_filename
-        if name in ("<string>", _CELL_FILE) or (folder and os.path.dirname(name) == folder):
-            return True
-        frame = frame.f_back
-    return False
-
-
-def _guarded(func, arg, seconds, watched=None):
-    """Return (value, problem): func(arg) under a time limit, warnings and stderr captured.
-
-    With watched (the student's function), a call that reaches a forbidden library routine is
-    a problem too.
-    """
+def _guarded(func, arg, seconds, watched=None, quiet=False):
+    """Return (value, problem): func(arg) under a time limit, warnings and stderr captured
+    (stdout too when quiet). With watched (the student's function), a call that reaches a
+    forbidden library routine is a problem too."""
     found = []
     watch = contextlib.nullcontext() if watched is None else _no_shortcuts(watched, found)
-    others = [f for i, f in sys._current_frames().items() if i != threading.get_ident()]
-    if watched is not None and any(_runs_notebook_code(frame) for frame in others):
-        return None, "runs while a thread started by the notebook runs (it could read the tests)"
+    out = contextlib.redirect_stdout(io.StringIO()) if quiet else contextlib.nullcontext()
     try:
         with warnings.catch_warnings(record=True), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("always")
-            with _time_limit(seconds), watch:
+            with out, _time_limit(seconds), watch:
                 value = func(arg)
     except _CallTimeout:
         return None, f"did not return within {seconds:g} s (an endless loop?)"
@@ -301,20 +256,20 @@ def _guarded(func, arg, seconds, watched=None):
         pass  # reported below
     except Exception as error:  # the student's exception is the finding, not a crash
         if not found:
-            return None, f"raised {type(error).__name__}: {error}"
+            return None, f"raised {type(error).__name__}: {error}"[:2000]
     if found:
         return None, found[0]
     return value, None
 
 
-def _call(func, x):
+def _call(func, x, quiet=False):
     """Return (value, problem): func(x) as a finite float array, or what went wrong."""
 
     def as_array(arg):
         return np.asarray(func(arg), dtype=float)
 
     value, problem = _guarded(
-        as_array, np.array(x, dtype=float), CALL_TIME_LIMIT, watched=func
+        as_array, np.array(x, dtype=float), CALL_TIME_LIMIT, watched=func, quiet=quiet
     )
     if problem is not None:
         return None, problem
@@ -323,75 +278,73 @@ def _call(func, x):
     return value, None
 
 
-_ADVICE = {
-    "hat": "build the matrix from the entries of w yourself",
-    "vee": "read the entries of W yourself",
-    "exp_so3": "implement Rodrigues' formula yourself",
-    "log_so3": "implement the logarithm yourself",
-}
+def _collect(func, inputs, quiet=False):
+    """(value, problem) of func on each input, in order; stops at an endless loop or a
+    forbidden routine (one is enough)."""
+    results = []
+    for x in np.asarray(inputs, dtype=float):
+        value, problem = _call(func, x, quiet)
+        results.append((value, problem))
+        if problem is not None and problem.startswith(("did not return", "calls ", "reads ")):
+            break
+    return results
+
+
+def _verdicts(func, arguments, seconds, quiet=False):
+    """(value, problem) of func on each argument; a value that is not a bool becomes its repr."""
+    results = []
+    for argument in arguments:
+        value, problem = _guarded(func, argument, seconds, quiet=quiet)
+        if problem is None and not isinstance(value, bool):
+            value = repr(value)[:200]
+        results.append((value, problem))
+        if problem is not None and problem.startswith("did not return"):
+            break
+    return results
 
 
 def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=None, hint=""):
-    """Compare func(x) with the expected value for every input x.
-
-    An input passes when max |func(x) - expected| <= atol + rtol * max |expected| (with
-    either_sign[i] true, -expected is accepted too). The message of a failure names the
-    function, the regime, the worst input and the size of the error. expected may be sealed
-    (see sealed): it is opened only after every call of func has returned.
-    """
-    inputs = np.asarray(inputs, dtype=float)
-    results = []  # (value, problem) per input, in order
-    for i in range(len(inputs)):
-        value, problem = _call(func, inputs[i])
-        if problem is not None and problem.startswith(("calls ", "reads ", "runs while")):
-            advice = _ADVICE.get(name, "write it yourself with NumPy")
-            if not problem.startswith("calls ") or problem == "calls sys.setprofile":
-                advice = "a graded function may not look at the grading data or the profiler"
-            raise CheckError(textwrap.fill(f"{name} {problem}: {advice} ({regime}).", 95))
-        results.append((value, problem))
-        if problem is not None and "did not return" in problem:
-            break  # one endless loop is enough; do not wait for every input
-    expected = np.asarray(expected.open() if isinstance(expected, _Sealed) else expected, float)
-    failures = []  # (badness, what happened, input index)
-    for i, (value, problem) in enumerate(results):
-        if problem is None and value.shape != expected[i].shape:
-            problem = f"returned an array of shape {value.shape} (expected {expected[i].shape})"
-        if problem is not None:
-            failures.append((np.inf, f"the function {problem}", i))
-            continue
-        error = np.max(np.abs(value - expected[i]))
-        if either_sign is not None and either_sign[i]:
-            error = min(error, np.max(np.abs(value + expected[i])))
-        allowed = atol + rtol * np.max(np.abs(expected[i]))
-        if error > allowed:
-            badness = error / allowed if allowed > 0 else np.inf
-            what = f"the result is off by {error:.2g} (allowed {allowed:.1g})"
-            failures.append((badness, what, i))
-    if failures:
-        badness, what, i = max(failures, key=lambda failure: failure[0])
-        summary = f"{name}: {regime} {what} ({len(failures)} of {len(inputs)} inputs fail)."
-        raise CheckError(
-            f"{textwrap.fill(summary, 95)}\\nWorst input:\\n{_show(inputs[i])}\\n"
-            + textwrap.fill(f"Hint: {hint}", 95)
-        )
-    print(f"{name}: {regime}: all {len(inputs)} inputs pass.")
+    """Visible test: compare func(x) with the expected value for every input x (see compare)."""
+    results = _collect(func, inputs)
+    message = compare(name, regime, inputs, results, expected, atol=atol, rtol=rtol,
+                      either_sign=either_sign, hint=hint)  # fmt: skip
+    if message is not None:
+        raise CheckError(message)
+    print(pass_line(name, regime, len(inputs)))
 
 
 def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
-    """func(argument) must be the expected True or False for each (label, argument, expected)."""
-    wrong = []
-    for label, argument, expected in cases:
-        value, problem = _guarded(func, argument, seconds)
-        if problem is None and value is not expected:
-            problem = f"returned {value!r} (expected {expected})"
-        if problem is not None:
-            wrong.append(f"for {label} the function {problem}")
-            if "did not return" in problem:
-                break
-    if wrong:
-        summary = textwrap.fill(f"{name}: {regime}: {'; '.join(wrong)}.", 95)
-        raise CheckError(f"{summary}\\n" + textwrap.fill(f"Hint: {hint}", 95))
-    print(f"{name}: {regime}: all {len(cases)} verdicts right.")
+    """Visible test: func(argument) must be the expected True or False for each
+    (label, argument, expected)."""
+    results = _verdicts(func, [argument for _label, argument, _want in cases], seconds)
+    labels, wanted = [c[0] for c in cases], [c[2] for c in cases]
+    message = compare_verdicts(name, regime, labels, results, wanted, hint=hint)
+    if message is not None:
+        raise CheckError(message)
+    print(pass_line(name, regime, len(cases), verdicts=True))
+
+
+def _publish(payload):
+    """Send the results to the grader, as one output of the running cell."""
+    from IPython.display import display
+
+    display({RESULTS_MIME: payload}, raw=True)
+
+
+def report(grade_id, func, inputs):
+    """Graded test: call func on each input and send what it returned to the grader, which
+    compares it with the reference outside this kernel. Text printed inside func is dropped."""
+    results = _collect(func, inputs, quiet=True)
+    rows = [[None if value is None else value.tolist(), problem] for value, problem in results]
+    _publish({"grade_id": grade_id, "results": rows})
+    print(f"{grade_id}: the results for {len(results)} inputs were sent to the grader.")
+
+
+def report_verdicts(grade_id, func, cases, *, seconds=30.0):
+    """Graded test: func(argument) for each (label, argument); the verdicts go to the grader."""
+    results = _verdicts(func, [argument for _label, argument in cases], seconds, quiet=True)
+    _publish({"grade_id": grade_id, "results": [list(row) for row in results]})
+    print(f"{grade_id}: {len(results)} verdicts were sent to the grader.")
 
 
 def _private_copy(namespace):
@@ -422,12 +375,29 @@ def _private_copy(namespace):
 
 
 # The graded cells call these through the module so3_grading, so that a function of yours that
-# happens to be called check or unpack does not change how you are graded.
+# happens to be called check or report does not change how you are graded.
 _private = _private_copy(globals())
 sys.modules["so3_grading"] = types.SimpleNamespace(
-    **{key: _private[key] for key in ("check", "check_verdicts", "unpack", "sealed")}, sp=sp
+    **{
+        key: _private[key]
+        for key in ("check", "check_verdicts", "report", "report_verdicts", "unpack")
+    },
+    sp=sp,
 )
 '''
+
+
+def _checks_code() -> str:
+    """The code of grader/checks.py without its docstring and imports (the cell has them)."""
+    text = (Path(__file__).resolve().parent / "checks.py").read_text()
+    head, sep, body = text.partition("import numpy as np\n")
+    if not sep:
+        raise RuntimeError("grader/checks.py must import numpy as np before its code")
+    return body.strip("\n")
+
+
+HELPERS = HELPERS_HEAD + "\n" + _checks_code() + "\n" + HELPERS_TAIL
+
 
 SOLUTION_HAT = '''\
 def hat(w):
@@ -572,14 +542,7 @@ check_verdicts(
 )
 """
 
-LEMMA_HIDDEN = """\
-# Graded (hidden during the exercise): verify_lemma on right and wrong hat maps (2 points).
-### BEGIN HIDDEN TESTS
-import so3_grading as grading
-
-sp = grading.sp
-
-
+LEMMA_MAPS = """\
 def _right(a):
     return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
 
@@ -602,50 +565,136 @@ def _one_sign_wrong(a):  # not skew-symmetric
 
 def _diagonal(a):
     return sp.diag(a[0], a[1], a[2])
+"""
 
-
-grading.check_verdicts(
-    "verify_lemma",
-    "on right and wrong hat maps",
-    verify_lemma,
-    [
-        ("the hat map", _right, True),
-        ("minus the hat map", _minus, True),
-        ("twice the hat map", _doubled, False),
-        ("a hat map with permuted entries", _permuted, False),
-        ("a map with one sign wrong", _one_sign_wrong, False),
-        ("diag(a)", _diagonal, False),
-    ],
-    hint=HINT,
+# (label, map defined in LEMMA_MAPS, the verdict verify_lemma must return): the verdicts stay
+# with the grader, the notebook has only the maps.
+LEMMA_CASES = (
+    ("the hat map", "_right", True),
+    ("minus the hat map", "_minus", True),
+    ("twice the hat map", "_doubled", False),
+    ("a hat map with permuted entries", "_permuted", False),
+    ("a map with one sign wrong", "_one_sign_wrong", False),
+    ("diag(a)", "_diagonal", False),
 )
-### END HIDDEN TESTS"""
+
+HIDDEN_HEADER = (
+    "# Graded (hidden during the exercise): {function} {regime} ({points} point{plural}).\n"
+    "# Your function is called here; the grader compares what it returns, outside this kernel.\n"
+    "### BEGIN HIDDEN TESTS\n"
+    "import so3_grading as grading\n\n"
+)
+
+
+def _header(function: str, regime: str, points: int) -> str:
+    plural = "s" if points != 1 else ""
+    return HIDDEN_HEADER.format(function=function, regime=regime, points=points, plural=plural)
+
+
+Results = list[tuple[object, str | None]]
+MAX_PROBLEM_CHARS = 2000
+
+
+class RejectedResultsError(ValueError):
+    """What a graded cell sent is not what its own report call sends."""
+
+
+def results_of(payloads: Sequence[object], grade_id: str, count: int, verdicts: bool) -> Results:
+    """The (value, problem) pairs a graded cell sent, checked; RejectedResultsError if malformed.
+
+    payloads are the data of every results output of the cell: there must be exactly one, for
+    this grade id, with at most ``count`` rows of ``[value, problem]``; a value is a nested
+    list of numbers (or a bool or a text for verdicts), a problem a text.
+    """
+    if len(payloads) != 1:
+        what = "no results" if not payloads else f"{len(payloads)} sets of results"
+        raise RejectedResultsError(f"the test cell sent {what} (expected one set)")
+    payload = payloads[0]
+    if not isinstance(payload, dict) or payload.get("grade_id") != grade_id:
+        raise RejectedResultsError("the test cell sent results for another test")
+    rows = payload.get("results")
+    if not isinstance(rows, list) or len(rows) > count:
+        raise RejectedResultsError("the test cell sent more results than it has inputs")
+    results: Results = []
+    for row in rows:
+        if not isinstance(row, list) or len(row) != 2:
+            raise RejectedResultsError("the test cell sent results in an unknown form")
+        value, problem = row
+        if problem is not None:
+            if not isinstance(problem, str) or value is not None:
+                raise RejectedResultsError("the test cell sent results in an unknown form")
+            results.append((None, problem[:MAX_PROBLEM_CHARS]))
+        elif verdicts:
+            if not isinstance(value, bool | str):
+                raise RejectedResultsError("the test cell sent verdicts in an unknown form")
+            results.append((value, None))
+        else:
+            try:
+                array = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                results.append((None, "returned something that is not an array of numbers"))
+                continue
+            results.append((array, None))
+    return results
 
 
 @dataclass
 class LemmaTest:
-    """The graded cell of the SymPy part (no expected values: verdicts on hat maps)."""
+    """The graded cell of the SymPy part: verdicts of verify_lemma on hat maps."""
 
     grade_id: str = "verify_lemma_verdicts"
     function: str = "verify_lemma"
     points: int = 2
+    regime: str = "on right and wrong hat maps"
+    hint: str = (
+        "Both identities must hold for a symbolic a: expand (or simplify) each difference "
+        f"and test that every entry is zero; see the course book, chapter {BOOK_SO3}, "
+        "the Lemma."
+    )
+    cases: tuple[tuple[str, str, bool], ...] = LEMMA_CASES
 
     def source(self) -> str:
-        hint = (
-            "Both identities must hold for a symbolic a: expand (or simplify) each difference "
-            f"and test that every entry is zero; see the course book, chapter {BOOK_SO3}, "
-            "the Lemma."
+        pairs = "".join(f"        ({label!r}, {name}),\n" for label, name, _ in self.cases)
+        call = (
+            f'grading.report_verdicts(\n    "{self.grade_id}",\n    {self.function},\n'
+            f"    [\n{pairs}    ],\n)"
         )
-        return LEMMA_HIDDEN.replace("HINT", repr(hint))
+        return (
+            _header(self.function, self.regime, self.points)
+            + "sp = grading.sp\n\n\n"
+            + LEMMA_MAPS
+            + "\n\n"
+            + call
+            + "\n### END HIDDEN TESTS"
+        )
+
+    def judge(self, source: str, payloads: Sequence[object], reference: dict) -> str | None:
+        """The failure message for what the cell sent, or None if every verdict is right."""
+        results = results_of(payloads, self.grade_id, len(self.cases), verdicts=True)
+        labels = [label for label, _name, _want in self.cases]
+        wanted = [want for _label, _name, want in self.cases]
+        return checks.compare_verdicts(
+            self.function, self.regime, labels, results, wanted, hint=self.hint
+        )
+
+    def pass_line(self) -> str:
+        return checks.pass_line(self.function, self.regime, len(self.cases), verdicts=True)
 
 
 # --------------------------------------------------------------------------------------------
 # Hidden tests: inputs, expected values from the reference, tolerances and hints
 # --------------------------------------------------------------------------------------------
 
+INPUTS = re.compile(r'grading\.unpack\("([A-Za-z0-9+/=]+)"\)')
+
 
 @dataclass
 class HiddenTest:
-    """One graded cell: a function checked on one regime of inputs."""
+    """One graded cell: a function called on one regime of inputs.
+
+    The cell holds the inputs only. The grader computes the expected values from the inputs
+    in the released cell with the reference module and compares (``judge``).
+    """
 
     grade_id: str
     function: str
@@ -656,34 +705,43 @@ class HiddenTest:
     rtol: float = 0.0
     either_sign: np.ndarray | None = None
     hint: str = ""
-    expected: np.ndarray = field(init=False)
-
-    def compute_expected(self, reference: Callable[[np.ndarray], np.ndarray]) -> None:
-        self.expected = np.array([reference(x) for x in self.inputs])
 
     def source(self) -> str:
-        args = [
-            repr(self.function),
-            repr(self.regime),
-            self.function,
-            f'grading.unpack("{pack(self.inputs)}")',
-            f'grading.sealed("{pack(self.expected)}")',
-            f"atol={self.atol!r}",
-        ]
-        if self.rtol:
-            args.append(f"rtol={self.rtol!r}")
-        if self.either_sign is not None:
-            args.append(f'either_sign=grading.unpack("{pack(self.either_sign.astype(float))}")')
-        args.append(f"hint={self.hint!r}")
-        call = "grading.check(\n    " + ",\n    ".join(args) + ",\n)"
-        return (
-            f"# Graded (hidden during the exercise): {self.function} {self.regime}"
-            f" ({self.points} point{'s' if self.points != 1 else ''}).\n"
-            "### BEGIN HIDDEN TESTS\n"
-            "import so3_grading as grading\n\n"
-            f"{call}\n"
-            "### END HIDDEN TESTS"
+        call = (
+            f'grading.report(\n    "{self.grade_id}",\n    {self.function},\n'
+            f'    grading.unpack("{pack(self.inputs)}"),\n)'
         )
+        return _header(self.function, self.regime, self.points) + call + "\n### END HIDDEN TESTS"
+
+    def judge(self, source: str, payloads: Sequence[object], reference: dict) -> str | None:
+        """The failure message for what the cell sent, or None if every input passes.
+
+        The inputs are read from ``source``, the released text of the cell (as the gradebook
+        holds it), and the expected values computed from them with ``reference[function]``.
+        """
+        found = INPUTS.findall(source)
+        inputs = unpack(found[0]) if len(found) == 1 else None
+        if inputs is None or inputs.shape != self.inputs.shape:
+            raise RuntimeError(
+                f"the released test cell {self.grade_id} does not match grader/make_assignment.py"
+                " (changed after the release?): release the assignment again"
+            )
+        results = results_of(payloads, self.grade_id, len(inputs), verdicts=False)
+        expected = np.array([reference[self.function](x) for x in inputs])
+        return checks.compare(
+            self.function,
+            self.regime,
+            inputs,
+            results,
+            expected,
+            atol=self.atol,
+            rtol=self.rtol,
+            either_sign=self.either_sign,
+            hint=self.hint,
+        )
+
+    def pass_line(self) -> str:
+        return checks.pass_line(self.function, self.regime, len(self.inputs))
 
 
 def unit_vectors(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -933,10 +991,23 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
         )
     )
 
-    reference = {"hat": hat, "vee": vee, "exp_so3": exp_so3, "log_so3": log_so3}
-    for test in tests:
-        test.compute_expected(reference[test.function])
     return tests
+
+
+def reference_functions() -> dict[str, Callable]:
+    """The reference implementations of the graded functions, from ``solutions/``."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from solutions import exp_so3, hat, log_so3, vee
+
+    return {"hat": hat, "vee": vee, "exp_so3": exp_so3, "log_so3": log_so3}
+
+
+def all_tests() -> list[HiddenTest | LemmaTest]:
+    """Every graded test of the assignment, in the notebook's order per function."""
+    reference = reference_functions()
+    functions = (reference[name] for name in ("hat", "vee", "exp_so3", "log_so3"))
+    return [*hidden_tests(*functions), LemmaTest()]
 
 
 # --------------------------------------------------------------------------------------------
@@ -1134,42 +1205,58 @@ SOLUTIONS = (SOLUTION_HAT, SOLUTION_VEE, SOLUTION_EXP, SOLUTION_LOG, SOLUTION_LE
 def failed_checks(
     tests: list[HiddenTest | LemmaTest], solutions: Sequence[str] = SOLUTIONS
 ) -> list[str]:
-    """Messages of the hidden tests that the given answer code fails (run here, no kernel)."""
-    namespace: dict = {}
+    """Messages of the hidden tests that the given answer code fails, judged as the grader
+    judges them: each graded cell's text runs here (no kernel) and what it sends is compared
+    with the reference."""
+    namespace: dict = {"__name__": "__main__"}
     exec(HELPERS, namespace)  # noqa: S102 (this script's own cell texts)
     for answer in solutions:
         exec(answer, namespace)  # noqa: S102
+    sent: list[object] = []
+    grading = sys.modules["so3_grading"]
+    for helper in (grading.report, grading.report_verdicts):
+        helper.__globals__["_publish"] = sent.append
+    reference = reference_functions()
     failures = []
-    with contextlib.redirect_stdout(io.StringIO()):
-        for test in tests:
-            try:
-                exec(test.source(), namespace)  # noqa: S102
-            except namespace["CheckError"] as error:
-                failures.append(f"{test.grade_id}: {error}")
+    for test in tests:
+        sent.clear()
+        with contextlib.redirect_stdout(io.StringIO()):
+            exec(test.source(), namespace)  # noqa: S102
+        message = judge(test, test.source(), list(sent), reference)
+        if message is not None:
+            failures.append(f"{test.grade_id}: {message}")
     return failures
 
 
+def judge(
+    test: HiddenTest | LemmaTest, source: str, payloads: Sequence[object], reference: dict
+) -> str | None:
+    """The failure message of a graded cell from what it sent (malformed results fail), or
+    None when it passes."""
+    try:
+        return test.judge(source, payloads, reference)
+    except RejectedResultsError as problem:
+        return f"{test.function}: {test.regime}: {problem}; 0 points."
+
+
 def generate() -> nbformat.NotebookNode:
-    """The notebook as this script writes it (expected values from ``solutions``).
+    """The notebook as this script writes it.
 
-    Before the notebook is built, the notebook's own solution is run against the hidden tests:
-    it and the reference must agree, or this raises RuntimeError.
+    Before the notebook is built, the notebook's own solution is run against the hidden tests
+    and judged with the reference ``solutions``: the two must agree, or this raises
+    RuntimeError.
     """
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    from solutions import exp_so3, hat, log_so3, vee
-
-    tests = [*hidden_tests(hat, vee, exp_so3, log_so3), LemmaTest()]
+    tests = all_tests()
     failures = failed_checks(tests)
     if failures:
         raise RuntimeError(
-            "the notebook's solution fails hidden tests whose expected values come from "
+            "the notebook's solution fails hidden tests judged with the reference "
             "solutions/ (one of the two is wrong):\n" + "\n".join(failures)
         )
     return build_notebook(tests)
 
 
-BLOB = re.compile(r'(?:unpack|sealed)\(\\?"([A-Za-z0-9+/=]+)\\?"\)')  # in cell text or JSON
+BLOB = re.compile(r'unpack\(\\?"([A-Za-z0-9+/=]+)\\?"\)')  # in cell text or JSON
 
 
 def differences(committed: str, generated: str, rtol: float = 1e-12) -> list[str]:

@@ -41,6 +41,7 @@ if str(GRADER) not in sys.path:
 
 from safeguards import (  # noqa: E402 (found through the path above)
     ClearHiddenTestsOfTestCells,
+    CompareResults,
     FeedbackOutputs,
     RestoreCells,
     SafeExecute,
@@ -74,7 +75,9 @@ if os.environ.get("SO3_KERNEL_NAME"):
 # put back and known cells get their released metadata (RestoreCells), then nbgrader restores
 # the instructor's source of every locked cell from the gradebook (OverwriteCells). Execution
 # never credits a cell after the kernel died and keeps at most SO3_MAX_OUTPUT characters of
-# output per cell (SafeExecute), then at most 1000 lines (nbgrader's LimitOutput).
+# output per cell (SafeExecute), then at most 1000 lines (nbgrader's LimitOutput). The graded
+# cells only send the student's results; CompareResults judges them here, in the grading
+# process, against the reference solutions/ (the expected values never enter the kernel).
 c.Autograde.sanitize_preprocessors = [
     ClearOutput,
     DeduplicateIds,
@@ -85,6 +88,7 @@ c.Autograde.sanitize_preprocessors = [
 ]
 c.Autograde.autograde_preprocessors = [
     SafeExecute,
+    CompareResults,
     IgnorePattern,
     ClearMetadataPreprocessor,
     LimitOutput,

@@ -11,7 +11,10 @@ comparison that names tampering in the report):
   (nbgrader's own ``OverwriteCells``, which runs next, then restores the instructor's source of
   every locked cell, hidden tests included, from the gradebook);
 - ``SafeExecute``: nbgrader's ``Execute`` that never credits a cell after the kernel died (each
-  later code cell gets an error output, so it scores 0) and caps the output kept per cell.
+  later code cell gets an error output, so it scores 0) and caps the output kept per cell;
+- ``CompareResults``: after execution, judges each graded cell here, in the grading process:
+  the cell only sent what the student's function returned; the expected values are computed
+  from the reference ``solutions/`` and never reach the student's kernel.
 """
 
 from __future__ import annotations
@@ -20,16 +23,20 @@ import copy
 import re
 from pathlib import Path
 
+import checks
+import make_assignment
 import nbformat
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
+from nbgrader.api import Gradebook
 from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
 from nbgrader.utils import compute_checksum, is_grade, is_locked, is_solution
 from traitlets import Integer, Unicode
 
 KERNEL_DIED = "KernelDied"
 NOT_RUN = "NotRunKernelDied"
+REJECTED = "ResultsRejected"
 TRUNCATED = "[output truncated by the grader:"
 
 # Answer code that names the grading machinery: not proof of cheating, worth a human look.
@@ -58,6 +65,9 @@ SUSPICIOUS = {
     r"\b(f_back|f_locals|f_globals|tb_frame|gi_frame)\b": "stack frames",
     r"\bzlib\b|\bbase64\b|\bbinascii\b|\bmarshal\b|\bpickle\b": "decoding packed data",
     r"\b__import__\b|\bimportlib\b|\bexec\(|\beval\(|\bcompile\(": "dynamic code (exec, eval)",
+    r"\bdisplay\(|\bpublish_display_data\b|vnd\.so3-grading|\bIPython\b": (
+        "sending outputs (IPython.display)"
+    ),
     r"\bglobals\(\)|\bvars\(|__dict__|__code__|__globals__": "namespaces or code objects",
 }
 
@@ -304,7 +314,7 @@ class SafeExecute(Execute):
 
 
 PASS_LINE = re.compile(r"^\w+: .+: all \d+ (inputs pass|verdicts right)\.$")
-GRADER_ERRORS = (KERNEL_DIED, NOT_RUN, "CellTimeoutError")
+GRADER_ERRORS = (KERNEL_DIED, NOT_RUN, REJECTED, "CellTimeoutError")
 
 
 def _without_student_text(message: str) -> str:
@@ -354,3 +364,58 @@ class ClearHiddenTestsOfTestCells(ClearHiddenTests):
         if not is_grade(cell):
             return cell, resources
         return super().preprocess_cell(cell, resources, cell_index)
+
+
+class CompareResults(NbGraderPreprocessor):
+    """Judge each graded cell from what it sent, outside the student's kernel.
+
+    A graded cell of the exercise calls the student's function on its inputs and sends the
+    returned values as one output of type ``checks.RESULTS_MIME``. Here, in the grading
+    process, the inputs are read from the cell's text as the gradebook holds it (the
+    instructor's, whatever the submission did to it), the expected values are computed from
+    them with the reference ``solutions/``, and the results are compared with the tolerances of
+    ``make_assignment.py``. The cell's results output is replaced by the verdict: a pass line,
+    or a ``CheckError`` output (so nbgrader scores it 0) with the message. A cell that already
+    has an error output (the kernel died, the cell was interrupted) keeps it and scores 0;
+    missing, duplicated or malformed results get a ``ResultsRejected`` error. Code in the
+    kernel can therefore change what it sends, never how it is judged.
+    """
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        info = resources["nbgrader"]
+        tests = {test.grade_id: test for test in make_assignment.all_tests()}
+        reference = make_assignment.reference_functions()
+        with Gradebook(info["db_url"]) as gradebook:
+            for cell in nb.cells:
+                test = tests.get(_grade_id(cell)) if is_grade(cell) else None
+                if test is None or cell.cell_type != "code":
+                    continue
+                source = gradebook.find_source_cell(
+                    test.grade_id, info["notebook"], info["assignment"]
+                ).source
+                self._judge(cell, test, source, reference)
+        return nb, resources
+
+    def _judge(self, cell: NotebookNode, test, source: str, reference: dict) -> None:
+        payloads = []
+        kept = []
+        for output in cell.get("outputs", []):
+            data = output.get("data", {}) if output.output_type != "stream" else {}
+            if checks.RESULTS_MIME in data:
+                payloads.append(data[checks.RESULTS_MIME])
+            else:
+                kept.append(output)
+        cell.outputs = kept
+        if any(output.output_type == "error" for output in kept):
+            return  # the cell failed in the kernel: 0 points, its own error says why
+        try:
+            message = test.judge(source, payloads, reference)
+        except make_assignment.RejectedResultsError as problem:
+            what = f"{test.function}: {test.regime}: results rejected: {problem}; 0 points."
+            self.log.warning("%s: %s", test.grade_id, what)
+            cell.outputs.append(_error(REJECTED, what))
+            return
+        if message is None:
+            cell.outputs.append(new_output("stream", name="stdout", text=test.pass_line() + "\n"))
+        else:
+            cell.outputs.append(_error("CheckError", message))

@@ -26,10 +26,10 @@ GENERATED = shutil.ignore_patterns(
 )
 
 
-def copy_course(dest: Path, *, with_solutions: bool = False) -> Path:
+def copy_course(dest: Path, *, with_solutions: bool = True) -> Path:
     """The grading part of the course in ``dest``: ``grader/`` (scripts, configuration,
-    sandbox) without anything generated, and the exercise source; ``solutions/`` too if asked
-    (to show that a submission cannot reach it)."""
+    sandbox) without anything generated, the exercise source and ``solutions/`` (the grader
+    computes the expected values with it; the sandbox keeps it from the submissions)."""
     shutil.copytree(ROOT / "grader", dest / "grader", ignore=GENERATED)
     shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, dest / "notebooks" / ASSIGNMENT)
     if with_solutions:
