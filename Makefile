@@ -6,7 +6,7 @@ VENV       := .venv
 PY         := $(VENV)/bin/python
 STAMP      := $(VENV)/.requirements-installed
 ASSIGNMENT ?= so3-exp-log
-DEBS       := chromium bubblewrap
+DEBS       := chromium bubblewrap python3-seccomp
 JB_FLAGS   := -W -n --keep-going
 # Two workers (the machines have 2 cores); a test module stays on one worker, so its
 # module-scoped fixtures (one autograde batch each) run once.

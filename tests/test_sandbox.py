@@ -456,7 +456,7 @@ def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
         ["solutions", "blocked", "FileNotFoundError"],
         ["gradebook", "blocked", "PermissionError"],
         ["release", "blocked", "FileNotFoundError"],
-        ["network", "blocked", "ConnectionRefusedError"],
+        ["network", "blocked", "OSError"],  # EAFNOSUPPORT: no IP sockets (seccomp)
     ]
     assert probes[4][0] == "init" and Path(probes[4][1]).name == "bwrap"
     assert (submitted / notebook.name).read_bytes() == before
@@ -522,3 +522,81 @@ def test_hidden_packages_setting_and_paths(monkeypatch: pytest.MonkeyPatch) -> N
     names = {path.name for path in hidden if path.parent == installed.parent}
     assert {"scipy", "scipy.libs", f"scipy-{scipy.__version__}.dist-info"} <= names
     assert not [p for p in hidden if not p.name.startswith("scipy")]  # numpy, scipy_foo... stay
+
+
+SECCOMP_PROBE = """import ctypes, errno, os, socket
+libc = ctypes.CDLL(None, use_errno=True)
+def call(name, *args):
+    result = getattr(libc, name)(*args)
+    print(name, result, errno.errorcode.get(ctypes.get_errno(), 0) if result == -1 else "ok")
+call("ptrace", 0, 0, 0, 0)  # PTRACE_TRACEME
+call("unshare", 0x10000000)  # CLONE_NEWUSER
+call("unshare", 0x40000000)  # CLONE_NEWNET
+call("personality", ctypes.c_ulong(0x0040000))  # ADDR_NO_RANDOMIZE
+call("io_uring_setup" if hasattr(libc, "io_uring_setup") else "syscall", 425, 8, 0)
+call("syscall", 321, 0, 0, 0)  # bpf
+for family in ("AF_INET", "AF_INET6", "AF_PACKET", "AF_ALG", "AF_VSOCK", "AF_NETLINK"):
+    try:
+        kind = socket.SOCK_DGRAM if family in ("AF_INET", "AF_INET6") else socket.SOCK_RAW
+        socket.socket(getattr(socket, family), kind).close()
+        print(family, "ok")
+    except OSError as err:
+        print(family, errno.errorcode[err.errno])
+with socket.socket(socket.AF_UNIX) as unix:
+    print("AF_UNIX ok", len(socket.socketpair()))
+print("personality query", libc.personality(ctypes.c_ulong(0xFFFFFFFF)))
+print([line.split()[1] for line in open("/proc/self/status") if line.startswith("Seccomp:")][0])
+links = []
+for fd in os.listdir("/proc/self/fd"):
+    try:
+        links.append(os.readlink("/proc/self/fd/" + fd))
+    except FileNotFoundError:  # the descriptor of the listing itself
+        pass
+print(len(links) > 3, [link for link in links if "memfd" in link])
+"""
+
+
+def test_seccomp_filter_denies_calls_with_errors(kernel: Kernel) -> None:
+    out, error = kernel.run(SECCOMP_PROBE)
+    assert error is None, out
+    lines = out.splitlines()
+    assert lines[:12] == [
+        "ptrace -1 EPERM",
+        "unshare -1 EPERM",  # without the filter: ENOSPC (--disable-userns)
+        "unshare -1 EPERM",
+        "personality -1 EPERM",
+        "syscall -1 EPERM",  # io_uring_setup
+        "syscall -1 EPERM",  # bpf
+        "AF_INET EAFNOSUPPORT",
+        "AF_INET6 EAFNOSUPPORT",
+        "AF_PACKET EAFNOSUPPORT",
+        "AF_ALG EAFNOSUPPORT",
+        "AF_VSOCK EAFNOSUPPORT",
+        "AF_NETLINK ok",  # libzmq needs it (it aborts when getifaddrs fails)
+    ]
+    assert lines[12:14] == ["AF_UNIX ok 2", "personality query 0"]
+    assert lines[14] == "2"  # Seccomp: 2, a filter is loaded
+    assert lines[15] == "True []"  # the filter's memfd was not inherited by the kernel
+    # Threads, subprocesses and fork still work (they use clone, with clone3 giving ENOSYS).
+    out, error = kernel.run(
+        "import os, subprocess, threading\n"
+        "t = threading.Thread(target=print, args=('thread',)); t.start(); t.join()\n"
+        "print(subprocess.run(['true']).returncode)\n"
+        "pid = os.fork()\n"
+        "if pid == 0:\n    os._exit(7)\n"
+        "print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]))"
+    )
+    assert (out.split(), error) == (["thread", "0", "7"], None)
+
+
+def test_seccomp_filter_compiles_only_with_python3_seccomp() -> None:
+    launch = _launch_module()
+    fd = launch.seccomp_program()
+    try:
+        program = os.read(fd, 1 << 16)
+    finally:
+        os.close(fd)
+    assert len(program) > 0 and len(program) % 8 == 0  # struct sock_filter: 8 bytes each
+    # An interpreter without libseccomp's bindings (this virtual environment's): a clear error.
+    with pytest.raises(launch.SandboxError, match="python3-seccomp"):
+        launch.seccomp_program(python=sys.executable)

@@ -18,7 +18,10 @@ What the kernel gets (see README.md for what this does and does not guarantee):
 - a *scratch copy* of its working directory, bound read-write at the original path; the original
   folder is never written;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
-- rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core.
+- rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core;
+- a seccomp filter (``seccomp_filter.py``, compiled by ``/usr/bin/python3`` with Debian's
+  ``python3-seccomp``; the kernel does not start without it): no ptrace, mounts, namespaces,
+  keyrings, BPF, io_uring, module loading, sockets other than AF_UNIX and AF_NETLINK...
 
 Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_CPU_SECONDS`` [120], ``GRADER_SANDBOX_MEMORY_BYTES`` [2 GiB],
@@ -27,7 +30,8 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
 ``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing).
 
-Only the standard library is used: this runs in the grading process's interpreter.
+Only the standard library is used: this runs in the grading process's interpreter (the filter
+is compiled in a separate process, by the system interpreter).
 """
 
 from __future__ import annotations
@@ -54,6 +58,10 @@ MIB = 1024**2
 # copy that the kernel could reach (the virtual environment, the base interpreter, Debian's and
 # /usr/local's dist-packages) is covered by a read-only stub; GRADER_SANDBOX_HIDE overrides it.
 HIDDEN_PACKAGES = ("scipy",)
+# The seccomp filter is compiled by libseccomp's Python bindings, which Debian packages for its
+# own interpreter only (python3-seccomp).
+SECCOMP_PYTHON = "/usr/bin/python3"
+SECCOMP_SCRIPT = Path(__file__).resolve().parent / "seccomp_filter.py"
 HIDDEN_STUB = (
     "raise ImportError({name!r} + ' is not available in the grading sandbox', name={name!r})\n"
 )
@@ -134,6 +142,42 @@ def hidden_paths(names: tuple[str, ...], dirs: list[Path]) -> list[Path]:
                 ):
                     paths.append(entry)
     return paths
+
+
+def seccomp_program(python: str = SECCOMP_PYTHON) -> int:
+    """A file descriptor (memfd, at offset 0) holding the kernel's seccomp filter as BPF, for
+    bubblewrap's ``--seccomp FD``; fails when the filter cannot be compiled."""
+    fd = os.memfd_create("grader-sandbox-seccomp", 0)
+    try:
+        result = subprocess.run(
+            [python, "-I", str(SECCOMP_SCRIPT)],
+            stdout=fd,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+    except OSError as err:
+        os.close(fd)
+        raise SandboxError(
+            f"cannot run {python} to compile the seccomp filter ({err}); expected Debian's "
+            "python3 with python3-seccomp (`make debs`)"
+        ) from err
+    size = os.lseek(fd, 0, os.SEEK_END)
+    if result.returncode != 0 or size == 0 or size % 8:
+        os.close(fd)
+        if "No module named 'seccomp'" in result.stderr:
+            raise SandboxError(
+                f"libseccomp's Python bindings are missing for {python}: install the Debian "
+                "package python3-seccomp (`make debs`); the kernel does not run without its "
+                "seccomp filter"
+            )
+        raise SandboxError(
+            f"compiling the seccomp filter with {python} failed (status {result.returncode}, "
+            f"{size} bytes): {result.stderr.strip()[-500:]}"
+        )
+    os.lseek(fd, 0, os.SEEK_SET)
+    return fd
 
 
 def _tool(name: str) -> str:
@@ -324,14 +368,17 @@ def build_command(
     hidden: Sequence[Path] = (),
     hidden_names: tuple[str, ...] = (),
     stub_root: Path | None = None,
+    seccomp_fd: int | None = None,
 ) -> list[str]:
-    """The full bwrap command line; ``uid`` is set when the launcher runs as root."""
+    """The full bwrap command line; ``uid`` is set when the launcher runs as root;
+    ``seccomp_fd`` (inherited by bwrap) holds the seccomp filter of the kernel."""
+    seccomp = [] if seccomp_fd is None else ["--seccomp", str(seccomp_fd)]
     ipc_dir = os.path.dirname(info["ip"])
     cmd = [bwrap, "--unshare-net", "--unshare-pid", "--unshare-ipc", "--unshare-uts"]
     cmd += ["--unshare-cgroup-try", "--hostname", "grader-sandbox"]
     if uid is None:
         # Unprivileged: bwrap makes a user namespace; forbid the kernel nesting further ones.
-        cmd += ["--unshare-user", "--disable-userns"]
+        cmd += ["--unshare-user", "--disable-userns", *seccomp]
     cmd += ["--die-with-parent", "--new-session"]
     cmd += _system_binds()
     cmd += ["--proc", "/proc", "--dev", "/dev"]
@@ -360,6 +407,9 @@ def build_command(
         "OMP_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
         "MALLOC_ARENA_MAX": "2",
+        # ipykernel's pipe for the output of forked children is a TCP socket, which the seccomp
+        # filter forbids; it says so at every start.
+        "PYTHONWARNINGS": "ignore:Couldn't bind IOPub Pipe",
         # The kernel's parent is the namespace's init (pid 1): no parent polling, no banner.
         "JPY_PARENT_PID": "1",
     }
@@ -373,7 +423,8 @@ def build_command(
         # further user namespaces can be made; its view of the files stays the same.
         cmd += [_tool("setpriv"), f"--reuid={uid}", f"--regid={uid}", "--clear-groups"]
         cmd += ["--inh-caps=-all", "--bounding-set=-all", "--no-new-privs", "--"]
-        cmd += [bwrap, "--unshare-user", "--disable-userns", "--die-with-parent"]
+        # The filter goes to this bwrap: it forbids the namespaces that bwrap itself makes.
+        cmd += [bwrap, "--unshare-user", "--disable-userns", *seccomp, "--die-with-parent"]
         cmd += ["--dev-bind", "/", "/", "--chdir", str(workdir), "--"]
     cmd += [
         _tool("prlimit"),
@@ -416,6 +467,7 @@ def run(connection_file: Path, extra: list[str]) -> int:
     if _is_within(ipc_dir, workdir) or _is_within(workdir, ipc_dir):
         raise SandboxError(f"ipc socket directory {ipc_dir} overlaps working directory {workdir}")
     _tree_size(workdir, limits["copy_max"])
+    seccomp_fd = seccomp_program()
 
     uid = None
     if os.geteuid() == 0:
@@ -458,8 +510,9 @@ def run(connection_file: Path, extra: list[str]) -> int:
             hidden=hidden,
             hidden_names=hidden_names,
             stub_root=stub_root,
+            seccomp_fd=seccomp_fd,
         )
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, pass_fds=(seccomp_fd,))
 
         def forward(signum: int, _frame: object) -> None:
             proc.send_signal(signum)
@@ -471,6 +524,7 @@ def run(connection_file: Path, extra: list[str]) -> int:
         status = proc.wait()
         return status if status >= 0 else 128 - status
     finally:
+        os.close(seccomp_fd)
         for link in links:
             if link.is_symlink():
                 link.unlink()
