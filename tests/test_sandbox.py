@@ -4,6 +4,7 @@ grader/sandbox/nbgrader_config.py. Requires bubblewrap (`make debs`)."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import json
 import os
@@ -12,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
 from collections.abc import Iterator
@@ -600,3 +602,86 @@ def test_seccomp_filter_compiles_only_with_python3_seccomp() -> None:
     # An interpreter without libseccomp's bindings (this virtual environment's): a clear error.
     with pytest.raises(launch.SandboxError, match="python3-seccomp"):
         launch.seccomp_program(python=sys.executable)
+
+
+UNPRIVILEGED_DRIVER = """import os, socket, sys
+from pathlib import Path
+sys.path.insert(0, {repo!r})
+from tests.test_sandbox import CONFIG_FILE, Kernel
+from traitlets.config.loader import PyFileConfigLoader
+
+print("DRIVER", os.getuid(), len(open({makefile!r}).read()) > 0)
+work = Path(os.environ["HOME"]) / "submitted" / "alice" / "so3-exp-log"
+work.mkdir(parents=True)
+kernel = Kernel(PyFileConfigLoader(str(CONFIG_FILE)).load_config(), work)
+with socket.create_server(("127.0.0.1", 0)) as server, kernel.client.setup_kernel():
+    port = server.getsockname()[1]
+    for code in [
+        "import os\\nprint(os.getuid(), os.getcwd())",
+        "open({makefile!r}).read()",
+        "import os\\nos.listdir({grader!r})",
+        f"import socket\\nsocket.create_connection(('127.0.0.1', {{port}}), timeout=5)",
+        "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('Seccomp:')][0])",
+        "import scipy",
+    ]:
+        print("KERNEL", kernel.run(code))
+"""
+
+
+def test_unprivileged_grader_runs_the_sandbox() -> None:
+    """The launcher run by an ordinary user: one bubblewrap makes the user namespace. As root
+    (CI), the test drops to an unprivileged uid; the base interpreter lives under /root (mode
+    0700 here), which that uid could not read, so a private mount namespace shows it at the
+    same path in a traversable /root: what a grading machine with its Python outside /root
+    has."""
+    home = Path(tempfile.mkdtemp(prefix="sandbox-unprivileged-"))
+    try:
+        uid = os.getuid()
+        (home / "driver.py").write_text(
+            UNPRIVILEGED_DRIVER.format(
+                repo=str(REPO), makefile=str(REPO / "Makefile"), grader=str(REPO / "grader")
+            )
+        )
+        env = {"HOME": str(home), "USER": "grader", "PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
+        command = ["env", "-i", *(f"{k}={v}" for k, v in env.items())]
+        command += [sys.executable, str(home / "driver.py")]
+        if os.geteuid() == 0:
+            uid = 1_900_000_000 + os.getpid()
+            os.chown(home, uid, uid)
+            home.chmod(0o755)
+            drop = [f"--reuid={uid}", f"--regid={uid}", "--clear-groups"]
+            command = ["setpriv", *drop, *command]
+            base = Path(sys.base_prefix).resolve()
+            if _is_within(base, Path("/root")):
+                stage = home / "base"
+                stage.mkdir()
+                script = (
+                    'mount --bind "$1" "$2" && mount -t tmpfs -o mode=0755 tmpfs /root && '
+                    'mkdir -p "$1" && mount --move "$2" "$1" && shift 2 && exec "$@"'
+                )
+                command = ["unshare", "--mount", "--propagation", "private", "sh", "-c"] + [
+                    script,
+                    "sh",
+                    str(base),
+                    str(stage),
+                    *command,
+                ]
+        result = subprocess.run(command, capture_output=True, text=True, timeout=180)
+        assert result.returncode == 0, result.stdout + result.stderr
+        lines = result.stdout.splitlines()
+        assert lines[0] == f"DRIVER {uid} True"  # the grader itself can read the repository
+        assert uid != 0
+        kernel = [ast.literal_eval(line[len("KERNEL ") :]) for line in lines[1:]]
+        workdir = home / "submitted" / "alice" / "so3-exp-log"
+        assert kernel[0] == (f"{uid} {workdir}\n", None)  # its uid, not root, in the copy
+        assert kernel[1][1] == "FileNotFoundError"
+        assert kernel[2][1] == "FileNotFoundError"
+        assert kernel[3][1] == "OSError"  # no IP socket (seccomp), no network (namespace)
+        assert kernel[4] == ("2\n", None)
+        assert kernel[5] == ("", "ImportError")
+    finally:
+        shutil.rmtree(home, ignore_errors=True)
+
+
+def _is_within(path: Path, parent: Path) -> bool:
+    return path == parent or parent in path.parents
