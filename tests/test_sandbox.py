@@ -685,3 +685,81 @@ def test_unprivileged_grader_runs_the_sandbox() -> None:
 
 def _is_within(path: Path, parent: Path) -> bool:
     return path == parent or parent in path.parents
+
+
+def _cgroup_dir(pid: int, controller: str) -> Path:
+    """The host folder of the cgroup of ``pid`` for a v1 ``controller`` (or v2 when absent)."""
+    lines = Path(f"/proc/{pid}/cgroup").read_text().splitlines()
+    own = {
+        c: path for _h, cs, path in (line.split(":", 2) for line in lines) for c in cs.split(",")
+    }
+    if controller in own:
+        return Path("/sys/fs/cgroup") / controller / own[controller].lstrip("/")
+    unified = Path("/sys/fs/cgroup")
+    if not (unified / "cgroup.controllers").exists():
+        unified = unified / "unified"
+    return unified / own[""].lstrip("/")
+
+
+MEMORY_BOMB = """import os, time
+children = []
+for _ in range(8):
+    pid = os.fork()
+    if pid == 0:
+        block = b"x" * (256 * 2**20)  # written, so resident: 256 MiB per child
+        time.sleep(3)
+        os._exit(0)
+    children.append(pid)
+statuses = [os.waitpid(pid, 0)[1] for pid in children]
+killed = sum(os.WIFSIGNALED(s) and os.WTERMSIG(s) == 9 for s in statuses)
+print(killed, sum(s == 0 for s in statuses))
+"""
+
+
+def test_cgroup_bounds_the_total_memory_of_the_kernel(
+    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Eight children of 256 MiB each, every one within the per-process address space (2 GiB):
+    together 2 GiB, more than the kernel's cgroup (768 MiB) allows; the OOM killer of the
+    cgroup stops them. The cgroup is removed with the kernel."""
+    limit = 768 * 2**20
+    monkeypatch.setenv("GRADER_SANDBOX_TOTAL_MEMORY_BYTES", str(limit))
+    monkeypatch.setenv("GRADER_SANDBOX_CGROUP", "required")
+    session = Kernel(sandbox_config, tmp_path, timeout=120)
+    with session.client.setup_kernel():
+        pid = kernel_host_pid(session)
+        memory = _cgroup_dir(pid, "memory")
+        pids = _cgroup_dir(pid, "pids")
+        assert memory.name == pids.name == f"grader-sandbox-{session.launcher.pid}"
+        v1 = (memory / "memory.limit_in_bytes").exists()
+        limit_file = "memory.limit_in_bytes" if v1 else "memory.max"
+        assert int((memory / limit_file).read_text()) == limit
+        assert (pids / "pids.max").read_text().strip() == str(64 + 8)
+        out, error = session.run(MEMORY_BOMB)
+        assert error is None, out
+        killed, finished = map(int, out.split())
+        assert killed + finished == 8
+        assert killed >= 5 and finished * 256 * 2**20 < limit
+        peak = memory / ("memory.max_usage_in_bytes" if v1 else "memory.peak")
+        assert int(peak.read_text()) <= limit
+        out, error = session.run("print('alive')")
+        assert (out, error) == ("alive\n", None)  # the kernel itself was not the victim
+    assert wait_until(lambda: not memory.exists() and not pids.exists())
+
+
+def test_cgroup_fallback_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    launch = _launch_module()
+    # A machine with a cgroup v2 hierarchy that gives its children no controllers.
+    (tmp_path / "cgroup.controllers").write_text("cpu memory pids\n")
+    (tmp_path / "cgroup.subtree_control").write_text("cpu\n")
+    (tmp_path / "user.slice").mkdir()
+    found = launch.cgroup_parents(tmp_path, "0::/user.slice\n")
+    assert isinstance(found, str) and "no writable ancestor of /user.slice" in found
+    (tmp_path / "cgroup.subtree_control").write_text("cpu memory pids\n")
+    assert launch.cgroup_parents(tmp_path, "0::/user.slice\n") == ("v2", [tmp_path])
+    monkeypatch.setattr(launch, "CGROUP_ROOT", tmp_path / "missing")
+    monkeypatch.setenv("GRADER_SANDBOX_CGROUP", "required")
+    with pytest.raises(launch.SandboxError, match="no cgroup for the kernel"):
+        launch.make_cgroup(launch.limits_from_env())
+    monkeypatch.setenv("GRADER_SANDBOX_CGROUP", "auto")
+    assert launch.make_cgroup(launch.limits_from_env()) is None

@@ -19,6 +19,7 @@ What the kernel gets (see README.md for what this does and does not guarantee):
   folder is never written;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
 - rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core;
+- a memory + pids cgroup of its own (v2, or v1), bounding all its processes together;
 - a seccomp filter (``seccomp_filter.py``, compiled by ``/usr/bin/python3`` with Debian's
   ``python3-seccomp``; the kernel does not start without it): no ptrace, mounts, namespaces,
   keyrings, BPF, io_uring, module loading, sockets other than AF_UNIX and AF_NETLINK...
@@ -28,7 +29,10 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_NPROC`` [64], ``GRADER_SANDBOX_FSIZE_BYTES`` [128 MiB],
 ``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
-``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing).
+``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing),
+``GRADER_SANDBOX_TOTAL_MEMORY_BYTES`` [= GRADER_SANDBOX_MEMORY_BYTES] and
+``GRADER_SANDBOX_PIDS`` [NPROC + 8] (the kernel's cgroup), ``GRADER_SANDBOX_CGROUP`` [auto]
+(``auto``: a cgroup when the machine allows one, ``required``, ``off``).
 
 Only the standard library is used: this runs in the grading process's interpreter (the filter
 is compiled in a separate process, by the system interpreter).
@@ -37,6 +41,7 @@ is compiled in a separate process, by the system interpreter).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import json
 import os
@@ -46,6 +51,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -58,6 +64,10 @@ MIB = 1024**2
 # copy that the kernel could reach (the virtual environment, the base interpreter, Debian's and
 # /usr/local's dist-packages) is covered by a read-only stub; GRADER_SANDBOX_HIDE overrides it.
 HIDDEN_PACKAGES = ("scipy",)
+CGROUP_ROOT = Path("/sys/fs/cgroup")
+CGROUP_MODES = ("auto", "required", "off")
+# bubblewrap's own processes (two per bwrap: the one outside and the namespace's init), setpriv.
+CGROUP_EXTRA_PIDS = 8
 # The seccomp filter is compiled by libseccomp's Python bindings, which Debian packages for its
 # own interpreter only (python3-seccomp).
 SECCOMP_PYTHON = "/usr/bin/python3"
@@ -87,7 +97,7 @@ def _int_env(name: str, default: int) -> int:
 
 def limits_from_env() -> dict[str, int]:
     """The rlimits and sizes of one sandbox, from the ``GRADER_SANDBOX_*`` variables."""
-    return {
+    limits = {
         "cpu": _int_env("GRADER_SANDBOX_CPU_SECONDS", 120),
         "as": _int_env("GRADER_SANDBOX_MEMORY_BYTES", 2 * GIB),
         "nproc": _int_env("GRADER_SANDBOX_NPROC", 64),
@@ -95,6 +105,10 @@ def limits_from_env() -> dict[str, int]:
         "tmp": _int_env("GRADER_SANDBOX_TMP_BYTES", 256 * MIB),
         "copy_max": _int_env("GRADER_SANDBOX_COPY_MAX_BYTES", 256 * MIB),
     }
+    # The whole kernel (all its processes, its /tmp and /dev/shm) in one cgroup, when possible.
+    limits["total"] = _int_env("GRADER_SANDBOX_TOTAL_MEMORY_BYTES", limits["as"])
+    limits["pids"] = _int_env("GRADER_SANDBOX_PIDS", limits["nproc"] + CGROUP_EXTRA_PIDS)
+    return limits
 
 
 def hidden_from_env() -> tuple[str, ...]:
@@ -244,7 +258,148 @@ def _chown_tree(root: Path, uid: int, gid: int) -> None:
             os.lchown(os.path.join(dirpath, name), uid, gid)
 
 
-def _sweep_stale(tmp_root: Path) -> None:
+def _own_cgroups(proc_cgroup: str) -> dict[str, str]:
+    """``/proc/self/cgroup`` as {controller: path}; the cgroup v2 entry is under ``""``."""
+    own: dict[str, str] = {}
+    for line in proc_cgroup.splitlines():
+        _hid, controllers, path = line.split(":", 2)
+        for controller in controllers.split(","):
+            own[controller] = path
+    return own
+
+
+def _has_controllers(folder: Path, needed: tuple[str, ...]) -> bool:
+    try:
+        return set(needed) <= set((folder / "cgroup.subtree_control").read_text().split())
+    except OSError:
+        return False
+
+
+def cgroup_parents(root: Path, proc_cgroup: str) -> tuple[str, list[Path]] | str:
+    """Where this launcher can make the kernel's cgroups: ("v2", [parent]) or ("v1", [memory
+    parent, pids parent]); otherwise a sentence saying why not. cgroup v2: the nearest ancestor
+    of this process's cgroup (itself included) that hands the memory and pids controllers to
+    its children and is writable; v1: this process's own memory and pids cgroups, writable."""
+    own = _own_cgroups(proc_cgroup)
+    reasons = []
+    unified = root if (root / "cgroup.controllers").exists() else root / "unified"
+    if "" in own and (unified / "cgroup.controllers").exists():
+        folder = unified / own[""].lstrip("/")
+        while True:
+            if _has_controllers(folder, ("memory", "pids")) and os.access(folder, os.W_OK):
+                return "v2", [folder]
+            if folder == unified:
+                break
+            folder = folder.parent
+        reasons.append(
+            f"cgroup v2 ({unified}): no writable ancestor of {own['']} enables memory and pids "
+            "for its children"
+        )
+    v1 = []
+    for controller in ("memory", "pids"):
+        folder = root / controller / own.get(controller, "").lstrip("/")
+        # (A hierarchy's root cgroup has no pids.max of its own; its children do.)
+        if controller in own and (folder / "cgroup.procs").exists() and os.access(folder, os.W_OK):
+            v1.append(folder)
+        else:
+            reasons.append(f"cgroup v1: no writable {controller} hierarchy at {folder}")
+    if len(v1) == 2:
+        return "v1", v1
+    return "; ".join(reasons)
+
+
+class KernelCgroup:
+    """The memory and pids cgroup(s) of one kernel: created with their limits, entered by the
+    sandbox's first process before it executes bwrap, removed after the kernel."""
+
+    def __init__(self, version: str, parents: list[Path], name: str, limits: dict[str, int]):
+        self.version = version
+        self.dirs: list[Path] = []
+        try:
+            for parent in parents:
+                folder = parent / name
+                folder.mkdir()
+                self.dirs.append(folder)
+            if version == "v2":
+                (folder / "memory.max").write_text(str(limits["total"]))
+                if (folder / "memory.swap.max").exists():
+                    (folder / "memory.swap.max").write_text("0")
+                (folder / "pids.max").write_text(str(limits["pids"]))
+            else:
+                memory, pids = self.dirs
+                (memory / "memory.limit_in_bytes").write_text(str(limits["total"]))
+                if (memory / "memory.memsw.limit_in_bytes").exists():  # swap too, when counted
+                    (memory / "memory.memsw.limit_in_bytes").write_text(str(limits["total"]))
+                (pids / "pids.max").write_text(str(limits["pids"]))
+        except OSError:
+            self.remove()
+            raise
+
+    def enter(self) -> None:
+        """Move the calling process into the cgroup(s) (``preexec_fn`` of the sandbox)."""
+        for folder in self.dirs:
+            (folder / "cgroup.procs").write_text(str(os.getpid()))
+
+    def remove(self) -> None:
+        """Kill what is left in the cgroup(s), then remove them (retrying while they empty)."""
+        for folder in reversed(self.dirs):
+            for _attempt in range(100):
+                try:
+                    folder.rmdir()
+                    break
+                except FileNotFoundError:
+                    break
+                except OSError:
+                    self._kill_all(folder)
+                    time.sleep(0.05)
+            else:
+                print(f"grader sandbox: could not remove cgroup {folder}", file=sys.stderr)
+        self.dirs = []
+
+    @staticmethod
+    def _kill_all(folder: Path) -> None:
+        if (folder / "cgroup.kill").exists():
+            (folder / "cgroup.kill").write_text("1")
+            return
+        for pid in (folder / "cgroup.procs").read_text().split():
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def make_cgroup(limits: dict[str, int]) -> KernelCgroup | None:
+    """The kernel's cgroup, as ``GRADER_SANDBOX_CGROUP`` asks: ``auto`` (default: when the
+    machine allows it, else a note on stderr), ``required`` (else an error) or ``off``."""
+    mode = os.environ.get("GRADER_SANDBOX_CGROUP") or "auto"
+    if mode not in CGROUP_MODES:
+        raise SandboxError(f"GRADER_SANDBOX_CGROUP must be one of {CGROUP_MODES}, got {mode!r}")
+    if mode == "off":
+        return None
+    try:
+        found = cgroup_parents(CGROUP_ROOT, Path("/proc/self/cgroup").read_text())
+    except OSError as err:
+        found = f"cannot read /proc/self/cgroup ({err})"
+    reason = found if isinstance(found, str) else ""
+    if not reason:
+        version, parents = found
+        for parent in parents:
+            _sweep_stale(parent, rmdir=True)
+        try:
+            return KernelCgroup(version, parents, f"{TMP_PREFIX}{os.getpid()}", limits)
+        except OSError as err:
+            reason = f"creating a {version} cgroup under {parents[0]} failed: {err}"
+    if mode == "required":
+        raise SandboxError(f"no cgroup for the kernel (GRADER_SANDBOX_CGROUP=required): {reason}")
+    print(
+        f"grader sandbox: no cgroup, total memory is bounded by NPROC x address space only "
+        f"({reason})",
+        file=sys.stderr,
+    )
+    return None
+
+
+def _sweep_stale(tmp_root: Path, rmdir: bool = False) -> None:
     """Remove scratch trees left by launchers that were killed before they could clean up."""
     for entry in tmp_root.glob(TMP_PREFIX + "*"):
         try:
@@ -254,7 +409,11 @@ def _sweep_stale(tmp_root: Path) -> None:
         try:
             os.kill(pid, 0)
         except ProcessLookupError:
-            shutil.rmtree(entry, ignore_errors=True)
+            if rmdir:
+                with contextlib.suppress(OSError):
+                    entry.rmdir()  # a cgroup: only once it is empty
+            else:
+                shutil.rmtree(entry, ignore_errors=True)
         except PermissionError:
             pass
 
@@ -477,6 +636,7 @@ def run(connection_file: Path, extra: list[str]) -> int:
     _sweep_stale(tmp_root)
     top = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=tmp_root))
     links: list[Path] = []
+    cgroup = None
     try:
         ipc_host = top / "ipc"
         ipc_host.mkdir(mode=0o700)
@@ -512,7 +672,13 @@ def run(connection_file: Path, extra: list[str]) -> int:
             stub_root=stub_root,
             seccomp_fd=seccomp_fd,
         )
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, pass_fds=(seccomp_fd,))
+        cgroup = make_cgroup(limits)
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            pass_fds=(seccomp_fd,),
+            preexec_fn=None if cgroup is None else cgroup.enter,
+        )
 
         def forward(signum: int, _frame: object) -> None:
             proc.send_signal(signum)
@@ -524,6 +690,8 @@ def run(connection_file: Path, extra: list[str]) -> int:
         status = proc.wait()
         return status if status >= 0 else 128 - status
     finally:
+        if cgroup is not None:
+            cgroup.remove()
         os.close(seccomp_fd)
         for link in links:
             if link.is_symlink():
