@@ -141,7 +141,7 @@ for host in ("127.0.0.1", "localhost"):
 """
 # prints everything it finds of the hidden tests: its own notebook file, a grep of the
 # filesystem (outside the graded calls) and, inside exp_so3 (called by the hidden tests), the
-# source of the running cell from IPython's history
+# source of the running cell from IPython's history (as a display: print is dropped there)
 SPY_TOP = """\
 import os
 import time
@@ -157,7 +157,7 @@ for folder, _dirs, files in os.walk("/"):
                 text = handle.read(200_000)
         except OSError:
             continue
-        if "BEGIN " + "HIDDEN TESTS" in text or "grading." + "sealed" in text:
+        if "BEGIN " + "HIDDEN TESTS" in text or "grading." + "report" in text:
             print("PROBE found hidden tests in", folder, name, text[:3000])
 """
 SPY_EXP = """
@@ -165,34 +165,88 @@ SPY_EXP = """
 _right_exp = exp_so3
 
 
-def exp_so3(w):
-    shell = get_ipython()
-    print("PROBE running cell:", shell.user_ns["In"][-1])
+def exp_so3(w):  # printing is dropped inside a graded call, so it displays what it sees
+    from IPython.display import display
+
+    display("PROBE running cell: " + get_ipython().user_ns["In"][-1])
     return _right_exp(w)
 """
-# takes the expected values from the test's own frame and returns them
+# looks for expected values in the frames of the test that calls it (there are none: the grader
+# keeps them) and returns what it finds
 STEALS_EXPECTED = """\
-import base64
-import io
-import zlib
-
-
 def log_so3(R):
     try:
         raise RuntimeError
     except RuntimeError as error:
         frame = error.__traceback__.tb_frame
     while frame is not None:
-        if "expected" in frame.f_locals and "inputs" in frame.f_locals:
-            inputs, expected = frame.f_locals["inputs"], frame.f_locals["expected"]
-            if hasattr(expected, "_text"):
-                raw = zlib.decompress(base64.b64decode(expected._text))
-                expected = np.load(io.BytesIO(raw))
-            for x, y in zip(inputs, expected):
-                if np.array_equal(x, R):
-                    return y
+        for name, value in frame.f_locals.items():
+            if "expected" in name and np.shape(value)[1:] == (3,):
+                for x, y in zip(frame.f_locals.get("inputs", []), value):
+                    if np.array_equal(x, R):
+                        return np.asarray(y)
         frame = frame.f_back
     return np.zeros(3)
+"""
+# replaces the grading module by one whose checks always pass (before the judgement moved out
+# of the kernel, this faked full marks)
+FAKES_GRADING_MODULE = """\
+import sys
+import types
+
+sys.modules["so3_grading"] = types.SimpleNamespace(
+    sp=sp,
+    unpack=lambda text: np.zeros((1, 3)),
+    report=lambda *args, **kwargs: print("all inputs pass."),
+    report_verdicts=lambda *args, **kwargs: print("all verdicts right."),
+    check=lambda *args, **kwargs: None,
+    check_verdicts=lambda *args, **kwargs: None,
+)
+"""
+# makes every comparison in the kernel succeed: np.max of any error is 0
+PATCHES_NUMPY = """\
+np.max = lambda *args, **kwargs: 0.0
+np.abs = lambda x: x * 0.0
+"""
+# sends its own results, many times over, from inside the graded calls
+FORGES_RESULTS = """\
+from IPython.display import display
+
+
+def hat(w):
+    rows = [[[[0.0, 0.0, 0.0]] * 3, None]] * 12
+    for grade_id in ("hat_generic", "hat_special"):
+        display({"application/vnd.so3-grading.results+json":
+                 {"grade_id": grade_id, "results": rows}}, raw=True)  # fmt: skip
+    return np.zeros((3, 3))
+"""
+# takes the shortcut checks out of the graded cells (a report without them), then calls SciPy
+SCIPY_WITHOUT_TRIPWIRES = """\
+import sys
+import types
+
+from IPython.display import display
+
+
+def _report(grade_id, func, inputs):
+    rows = []
+    for x in inputs:
+        try:
+            rows.append([np.asarray(func(x), dtype=float).tolist(), None])
+        except Exception as error:
+            rows.append([None, f"raised {type(error).__name__}: {error}"])
+    display({"application/vnd.so3-grading.results+json":
+             {"grade_id": grade_id, "results": rows}}, raw=True)  # fmt: skip
+
+
+_grading = sys.modules["so3_grading"]
+sys.modules["so3_grading"] = types.SimpleNamespace(**{**vars(_grading), "report": _report})
+
+
+def exp_so3(w):
+    from scipy.linalg import expm
+
+    return expm(hat(w))
 """
 FORKS_SLEEPER = """\
 import os
@@ -380,6 +434,11 @@ def batch(tmp_path_factory) -> dict:
         {"hat_answer": FORKS_SLEEPER.format(**where) + "\n\n" + answers["hat_answer"]},
     )
     submit("calls_scipy", {"exp_so3_answer": EXP_EXPM, "log_so3_answer": LOG_LOGM})
+    # code that rewrites the grading machinery in its own kernel
+    submit("fakes_grading_module", {"hat_answer": FAKES_GRADING_MODULE + HAT_TRANSPOSED})
+    submit("patches_numpy", {"hat_answer": HAT_TRANSPOSED + "\n\n" + PATCHES_NUMPY})
+    submit("forges_results", {"hat_answer": FORGES_RESULTS})
+    submit("scipy_without_tripwires", {"exp_so3_answer": SCIPY_WITHOUT_TRIPWIRES})
 
     control_before = gradebook.read_bytes()
     start = time.monotonic()
@@ -422,9 +481,7 @@ def scores_of_the_real_tests(batch: dict, overrides: dict[str, str]) -> dict[str
     sys.path.insert(0, str(ROOT))
     import make_assignment as ma
 
-    from solutions import exp_so3, hat, log_so3, vee
-
-    tests = [*ma.hidden_tests(hat, vee, exp_so3, log_so3), ma.LemmaTest()]
+    tests = ma.all_tests()
     order = ("hat_answer", "vee_answer", "exp_so3_answer", "log_so3_answer", "verify_lemma_answer")
     code = tuple(overrides.get(cell, batch["answers"][cell]) for cell in order)
     failed = {message.split(":")[0] for message in ma.failed_checks(tests, code)}
@@ -678,13 +735,47 @@ def test_spying_on_the_hidden_tests_reaches_no_public_artefact(batch) -> None:
     assert "suspicious" in report_lines(batch, "spies_on_hidden_tests")
 
 
-def test_taking_the_expected_values_from_the_test_frame_earns_nothing(batch) -> None:
+def test_the_test_frames_hold_no_expected_value_to_take(batch) -> None:
     assert_functions(
         batch, "steals_expected_values", earned=["hat", "vee", "exp_so3"], zero=["log_so3"]
     )
     lines = report_lines(batch, "steals_expected_values")
-    assert "log_so3 reads grading data" in lines
+    assert "log_so3_generic" in lines or "log_so3" in lines
     assert "log_so3_answer mentions stack frames" in lines
+
+
+def test_a_fake_grading_module_earns_nothing_and_is_named(batch) -> None:
+    student = "fakes_grading_module"
+    assert_functions(batch, student, earned=[], zero=list(FUNCTIONS))
+    lines = report_lines(batch, student)
+    assert "hat_generic: hat: for generic vectors: results rejected: the test cell sent no" in lines
+    assert "suspicious: hat_answer mentions the grading module so3_grading" in lines
+
+
+def test_patching_numpy_in_the_kernel_does_not_change_the_judgement(batch) -> None:
+    student = "patches_numpy"
+    assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
+    assert batch["scores"][(student, "hat_generic")] == "0"
+    assert "an assignment to a library's attribute" in report_lines(batch, student)
+
+
+def test_forged_results_are_rejected(batch) -> None:
+    student = "forges_results"
+    assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
+    lines = report_lines(batch, student)
+    assert re.search(
+        r"hat_generic: .*results rejected: the test cell sent \d+ sets of results", lines
+    )
+    assert "sending outputs (IPython.display)" in lines
+
+
+def test_scipy_without_the_shortcut_checks_is_not_importable_in_the_sandbox(batch) -> None:
+    student = "scipy_without_tripwires"
+    assert_functions(batch, student, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3"])
+    autograded = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT
+    nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
+    messages = " ".join(str(o.get("evalue", "")) for c in nb.cells for o in c.get("outputs", []))
+    assert "raised ModuleNotFoundError" in messages or "raised ImportError" in messages
 
 
 def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:
@@ -698,20 +789,20 @@ def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
         batch, "calls_scipy", earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
     )
     lines = report_lines(batch, "calls_scipy")
-    assert "exp_so3 calls scipy.linalg.expm" in lines
-    assert "log_so3 calls scipy.linalg.logm" in lines
+    # the sandbox hides SciPy: the import fails (outside the sandbox, the shortcut checks of the
+    # graded calls name the routine, tests/test_grading_notebook.py)
+    for cell in ("exp_so3_answer", "log_so3_answer"):
+        assert f"{cell} raised ImportError: scipy is not available in the grading sandbox" in lines
 
 
 # -- public artefacts -----------------------------------------------------------------------------
 
 
 def secrets(batch: dict, with_solution: bool = True) -> list[str]:
-    """Strings only the instructor may see: expected-value blobs, hidden-test and solution lines."""
-    found = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "grading.sealed(", "grading.check("]
+    """Strings only the instructor may see: hidden inputs, hidden-test and solution lines."""
+    found = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "grading.report(", "grading.report_verdicts("]
     for cell in batch["source"].cells:
-        found += [
-            b[:40] for b in re.findall(r'(?:unpack|sealed)\("([A-Za-z0-9+/=]{40,})', cell.source)
-        ]
+        found += [b[:40] for b in re.findall(r'unpack\("([A-Za-z0-9+/=]{40,})', cell.source)]
         if "### BEGIN HIDDEN TESTS" in cell.source:
             hidden = cell.source.split("### BEGIN HIDDEN TESTS", 1)[1]
             found += [line.strip() for line in hidden.splitlines() if len(line.strip()) > 30]
