@@ -40,11 +40,11 @@ def show(x):
 
 def shortcut_message(name, regime, problem):
     """The message for a call that used a forbidden routine, or None for another problem."""
-    if not problem.startswith(("calls ", "reads ")):
+    if not problem.startswith("calls "):
         return None
     advice = ADVICE.get(name, "write it yourself with NumPy")
-    if not problem.startswith("calls ") or problem == "calls sys.setprofile":
-        advice = "a graded function may not look at the grading data or the profiler"
+    if problem == "calls sys.setprofile":
+        advice = "a graded function may not switch off the profiler of the grading helpers"
     return textwrap.fill(f"{name} {problem}: {advice} ({regime}).", LINE_WIDTH)
 
 

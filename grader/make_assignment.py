@@ -285,7 +285,7 @@ def _collect(func, inputs, quiet=False):
     for x in np.asarray(inputs, dtype=float):
         value, problem = _call(func, x, quiet)
         results.append((value, problem))
-        if problem is not None and problem.startswith(("did not return", "calls ", "reads ")):
+        if problem is not None and problem.startswith(("did not return", "calls ")):
             break
     return results
 
