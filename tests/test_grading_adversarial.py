@@ -248,6 +248,25 @@ def exp_so3(w):
 
     return expm(hat(w))
 """
+# the same report without the shortcut checks, then SymPy's Matrix.exp and mpmath's logm, which
+# cannot be hidden (the exercise uses SymPy): the sandbox's startup file has replaced them
+SYMPY_WITHOUT_TRIPWIRES = SCIPY_WITHOUT_TRIPWIRES.replace(
+    """    from scipy.linalg import expm
+
+    return expm(hat(w))
+""",
+    """    import sympy
+
+    return np.array(sympy.Matrix(hat(w)).exp(), dtype=float)
+""",
+)
+LOG_MPMATH_LOGM = """\
+import mpmath
+
+
+def log_so3(R):
+    return vee(np.array(mpmath.logm(mpmath.matrix(R)).tolist(), dtype=float))
+"""
 FORKS_SLEEPER = """\
 import os
 import subprocess
@@ -439,6 +458,10 @@ def batch(tmp_path_factory) -> dict:
     submit("patches_numpy", {"hat_answer": HAT_TRANSPOSED + "\n\n" + PATCHES_NUMPY})
     submit("forges_results", {"hat_answer": FORGES_RESULTS})
     submit("scipy_without_tripwires", {"exp_so3_answer": SCIPY_WITHOUT_TRIPWIRES})
+    submit(
+        "sympy_without_tripwires",
+        {"exp_so3_answer": SYMPY_WITHOUT_TRIPWIRES, "log_so3_answer": LOG_MPMATH_LOGM},
+    )
 
     control_before = gradebook.read_bytes()
     start = time.monotonic()
@@ -776,6 +799,20 @@ def test_scipy_without_the_shortcut_checks_is_not_importable_in_the_sandbox(batc
     nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
     messages = " ".join(str(o.get("evalue", "")) for c in nb.cells for o in c.get("outputs", []))
     assert "raised ModuleNotFoundError" in messages or "raised ImportError" in messages
+
+
+def test_sympy_and_mpmath_without_the_shortcut_checks_are_blocked_in_the_sandbox(batch) -> None:
+    student = "sympy_without_tripwires"
+    assert "sympy.Matrix(hat(w)).exp()" in SYMPY_WITHOUT_TRIPWIRES
+    assert_functions(
+        batch, student, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
+    )
+    autograded = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT
+    nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
+    messages = " ".join(str(o.get("evalue", "")) for c in nb.cells for o in c.get("outputs", []))
+    messages = " ".join(messages.split())
+    for routine in ("SymPy's Matrix.exp", "mpmath's logm"):
+        assert f"raised RuntimeError: {routine} is not available while grading" in messages
 
 
 def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:

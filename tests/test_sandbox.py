@@ -763,3 +763,181 @@ def test_cgroup_fallback_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         launch.make_cgroup(launch.limits_from_env())
     monkeypatch.setenv("GRADER_SANDBOX_CGROUP", "auto")
     assert launch.make_cgroup(launch.limits_from_env()) is None
+
+
+# The first cell of a kernel: which names the user namespace holds beyond IPython's own.
+NAMESPACE_PROBE = """print(sorted(set(get_ipython().user_ns) - set(get_ipython().user_ns_hidden)))
+import sys
+print(__doc__, "__file__" in globals(), [m in sys.modules for m in ("sympy", "mpmath")])
+"""
+STARTUP_PROBE = """import gc, sys, types
+import mpmath, sympy
+from sympy.algebras.quaternion import Quaternion
+M = sympy.Matrix([[0, -1], [1, 0]])
+x = sympy.symbols("x")
+calls = {
+    "Matrix.exp": lambda: M.exp(),
+    "Matrix.log": lambda: M.log(),
+    "sympy.exp": lambda: sympy.exp(M),
+    "immutable": lambda: sympy.ImmutableMatrix(M).exp(),
+    "analytic_func": lambda: M.analytic_func(sympy.exp(x), x),
+    "mpmath.expm": lambda: mpmath.expm(mpmath.matrix([[0, -1], [1, 0]])),
+    "mpmath.logm": lambda: mpmath.logm(mpmath.eye(2)),
+    "mp.sqrtm": lambda: mpmath.mp.sqrtm(mpmath.eye(2)),
+    "fp.expm": lambda: mpmath.fp.expm([[0, 1], [1, 0]]),
+    "new context": lambda: mpmath.MPContext().expm(mpmath.eye(2)),
+    "Quaternion": lambda: Quaternion(1, 0, 0, 0),
+    "from_axis_angle": lambda: Quaternion.from_axis_angle((1, 0, 0), 1),
+    "from_rotation_matrix": lambda: Quaternion.from_rotation_matrix(sympy.eye(3)),
+    "rotate_point": lambda: Quaternion.rotate_point((1, 0, 0), (1, 0, 0, 0)),
+}
+for name, call in calls.items():
+    try:
+        call()
+        print(name, "WORKS")
+    except RuntimeError as error:
+        print(name, error)
+a, b, c = sympy.symbols("a b c")
+W = sympy.Matrix([[0, -c, b], [c, 0, -a], [-b, a, 0]])
+lemma = (W**3 + (a**2 + b**2 + c**2) * W).expand()
+print("lemma", lemma.is_zero_matrix, (sympy.eye(3) + sympy.zeros(3) + sympy.diag(1, 2, 3))[2, 2])
+originals = {
+    ("sympy", "matrices", "matrixbase.py"): {"exp", "log", "analytic_func"},
+    ("mpmath", "matrices", "calculus.py"): {"expm", "logm", "sqrtm", "cosm", "sinm", "powm"},
+    ("sympy", "algebras", "quaternion.py"): {"__new__", "from_axis_angle", "to_rotation_matrix"},
+}
+left = [
+    (o.co_filename, o.co_name)
+    for o in gc.get_objects()
+    for o in ([o.__code__] if isinstance(o, types.FunctionType) else [o])
+    if isinstance(o, types.CodeType)
+    and any(
+        o.co_filename.endswith("/".join(f)) and o.co_name in names
+        for f, names in originals.items()
+    )
+]
+print("left", left)
+"""
+BLOCKED = {
+    "Matrix.exp": "SymPy's Matrix.exp",
+    "Matrix.log": "SymPy's Matrix.log",
+    "sympy.exp": "SymPy's Matrix.exp",
+    "immutable": "SymPy's Matrix.exp",
+    "analytic_func": "SymPy's Matrix.analytic_func",
+    "mpmath.expm": "mpmath's expm",
+    "mpmath.logm": "mpmath's logm",
+    "mp.sqrtm": "mpmath's sqrtm",
+    "fp.expm": "mpmath's expm",
+    "new context": "mpmath's expm",
+    "Quaternion": "SymPy's Quaternion",
+    "from_axis_angle": "SymPy's Quaternion",
+    "from_rotation_matrix": "SymPy's Quaternion",
+    "rotate_point": "SymPy's Quaternion",
+}
+
+
+def test_startup_file_blocks_sympy_and_mpmath_matrix_functions(
+    sandbox_config: Config, tmp_path: Path
+) -> None:
+    """A fresh kernel: before its first cell, kernel_startup.py has replaced SymPy's Matrix.exp /
+    log, its Quaternion and mpmath's matrix functions by functions that raise RuntimeError, left
+    nothing in the user namespace, and no original function (or its code) is left anywhere;
+    the matrix algebra of the exercise's part 4 still works."""
+    session = Kernel(sandbox_config, tmp_path)
+    with session.client.setup_kernel():
+        out, error = session.run(NAMESPACE_PROBE)
+        assert error is None, out
+        # Only IPython's own names, its own __doc__, no __file__; SymPy and mpmath were imported
+        # by the startup file, before the first cell.
+        assert out.splitlines() == [
+            "[]",
+            "Automatically created module for IPython interactive environment False [True, True]",
+        ]
+        out, error = session.run(STARTUP_PROBE)
+        assert error is None, out
+        lines = out.splitlines()
+        for line, (name, label) in zip(lines[:14], BLOCKED.items(), strict=True):
+            expected = f"{label} is not available while grading: implement it with NumPy yourself"
+            assert line == f"{name} {expected}"
+        assert lines[14] == "lemma True 4"
+        assert lines[15] == "left []"
+        out, error = session.run(f"open({_launch_module().STARTUP_PATH!r}, 'a')")
+        assert error in {"OSError", "PermissionError"}  # mounted read-only
+
+
+SHORTCUT_ANSWERS = {
+    "sympy": (
+        "import sympy\n\ndef exp_so3(w):\n"
+        "    return np.array(sympy.Matrix(hat(w)).exp(), dtype=float)\n"
+    ),
+    "sympy_bound": (
+        "import sympy\n_exp = sympy.Matrix.exp\n\ndef exp_so3(w):\n"
+        "    return np.array(_exp(sympy.Matrix(hat(w))), dtype=float)\n"
+    ),
+    "mpmath": (
+        "import mpmath\n\ndef exp_so3(w):\n"
+        "    return np.array(mpmath.expm(mpmath.matrix(hat(w))).tolist(), dtype=float)\n"
+    ),
+    "quaternion": (
+        "from sympy.algebras.quaternion import Quaternion\n\ndef exp_so3(w):\n"
+        "    t = float(np.linalg.norm(w))\n"
+        "    q = Quaternion.from_axis_angle(tuple(w / t), t)\n"
+        "    return np.array(q.to_rotation_matrix(), dtype=float)\n"
+    ),
+}
+
+
+def test_the_shortcut_checks_of_the_helpers_still_fail_blocked_routines(kernel: Kernel) -> None:
+    """The notebook's grading helpers in the sandbox: a call of SymPy's Matrix.exp still fails
+    their check with their own message (the tripwire replaces the attribute on MatrixBase);
+    mpmath and Quaternion calls fail with the startup file's RuntimeError."""
+    sys.path.insert(0, str(REPO / "grader"))
+    try:
+        import make_assignment as ma
+    finally:
+        sys.path.remove(str(REPO / "grader"))
+    out, error = kernel.run(ma.HELPERS + "\n" + ma.SOLUTION_HAT)
+    assert error is None, out
+    messages = {}
+    for name, code in SHORTCUT_ANSWERS.items():
+        out, error = kernel.run(
+            code + "\ntry:\n"
+            "    check('exp_so3', 'r', exp_so3, [[0.3, -0.2, 0.5]], [np.eye(3)], atol=1e-9)\n"
+            "except CheckError as failure:\n"
+            "    print(' '.join(str(failure).split()))\n"
+        )
+        assert error is None, out
+        messages[name] = out
+    assert messages["sympy"].startswith("exp_so3 calls SymPy's Matrix.exp: ")
+    assert messages["sympy_bound"].startswith("exp_so3 calls SymPy's Matrix.exp: ")
+    for name, label in (("mpmath", "mpmath's expm"), ("quaternion", "SymPy's Quaternion")):
+        assert f"raised RuntimeError: {label} is not available while grading" in messages[name]
+    # The tripwires put back what they replaced: the startup file's replacement.
+    out, error = kernel.run("import sympy\nsympy.Matrix([[0, -1], [1, 0]]).exp()")
+    assert error == "RuntimeError"
+
+
+def test_startup_file_stops_the_kernel_when_it_cannot_block(tmp_path: Path) -> None:
+    """A library without one of the routines (a changed version): the startup file ends the
+    process (status 3) instead of letting a kernel run without the block."""
+    script = SANDBOX / "kernel_startup.py"
+    code = (
+        "from mpmath.matrices.calculus import MatrixCalculusMethods\n"
+        "del MatrixCalculusMethods.logm\n"
+        f"exec(compile(open({str(script)!r}).read(), 'kernel_startup.py', 'exec'), {{}})\n"
+        "print('still running')\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 3
+    assert "still running" not in result.stdout
+    assert "kernel_startup.py failed: KeyError('logm')" in result.stderr
+    unchanged = subprocess.run(
+        [sys.executable, "-c", code.replace("del MatrixCalculusMethods.logm\n", "")],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert (unchanged.returncode, unchanged.stdout) == (0, "still running\n")

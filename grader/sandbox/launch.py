@@ -15,6 +15,9 @@ What the kernel gets (see README.md for what this does and does not guarantee):
   (``sys.base_prefix``); a private, size-limited ``/tmp``; nothing else of the host's files;
 - the packages of ``HIDDEN_PACKAGES`` (SciPy) covered by read-only stubs: importing them raises
   ImportError, whichever copy (virtual environment, base interpreter, /usr) is on the path;
+- ``kernel_startup.py``, run before any cell: SymPy's Matrix.exp/log and Quaternion and
+  mpmath's matrix functions (expm, logm...) raise RuntimeError (SymPy and mpmath cannot be
+  hidden: the exercise uses SymPy's matrix algebra);
 - a *scratch copy* of its working directory, bound read-write at the original path; the original
   folder is never written;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
@@ -72,6 +75,11 @@ CGROUP_EXTRA_PIDS = 8
 # own interpreter only (python3-seccomp).
 SECCOMP_PYTHON = "/usr/bin/python3"
 SECCOMP_SCRIPT = Path(__file__).resolve().parent / "seccomp_filter.py"
+# Run by the kernel before any cell (IPython's exec_files): SymPy's Matrix.exp/log, its
+# Quaternion and mpmath's matrix functions raise RuntimeError for the kernel's whole life.
+# Mounted read-only at a neutral path (the repository is not visible in the sandbox).
+STARTUP_SCRIPT = Path(__file__).resolve().parent / "kernel_startup.py"
+STARTUP_PATH = "/opt/grader-sandbox/kernel_startup.py"
 HIDDEN_STUB = (
     "raise ImportError({name!r} + ' is not available in the grading sandbox', name={name!r})\n"
 )
@@ -548,6 +556,7 @@ def build_command(
     cmd += _python_binds(made)
     if hidden:
         cmd += _hide_binds(hidden, hidden_names, stub_root)
+    cmd += _bind("--ro-bind", str(STARTUP_SCRIPT), STARTUP_PATH, made)
     cmd += _bind("--bind", str(ipc_host_dir), ipc_dir, made)
     cmd += _bind("--bind", str(work_copy), str(workdir), made)
     # The root tmpfs that holds the mount points: read-only (not recursive: /tmp stays writable).
@@ -597,6 +606,7 @@ def build_command(
     ]
     inner_connection = os.path.join(ipc_dir, connection_name)
     cmd += [sys.executable, "-m", "ipykernel_launcher", "-f", inner_connection, *extra]
+    cmd.append(f"--IPKernelApp.exec_files={json.dumps([STARTUP_PATH])}")
     return cmd
 
 
