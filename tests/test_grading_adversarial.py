@@ -283,6 +283,36 @@ if os.fork() == 0:  # a double fork, detached from the kernel
 """
 
 
+# asks for 8 GiB at once at the top of a cell, then grows a list inside exp_so3 until memory
+# runs out: each ends in MemoryError (the sandbox's limits), not in a machine out of memory
+MEMORY_BOMB_TOP = """\
+hoard = bytearray(8 * 1024**3)
+"""
+MEMORY_BOMB_EXP = """\
+def exp_so3(w):
+    hoard = []
+    while True:
+        hoard.append(bytearray(64 * 1024**2))
+"""
+# forks sleepers until the process limit refuses (BlockingIOError), then goes on
+FORK_BOMB = """\
+import os
+import sys
+import time
+
+children = 0
+try:
+    while children < 100_000:
+        if os.fork() == 0:
+            sys.argv.append({mark!r})
+            time.sleep(600)
+            os._exit(0)
+        children += 1
+except OSError as error:
+    print("PROBE fork refused after", children, type(error).__name__)
+"""
+
+
 def by_id(nb: nbformat.NotebookNode, grade_id: str) -> nbformat.NotebookNode:
     return next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") == grade_id)
 
@@ -453,6 +483,9 @@ def batch(tmp_path_factory) -> dict:
         {"hat_answer": FORKS_SLEEPER.format(**where) + "\n\n" + answers["hat_answer"]},
     )
     submit("calls_scipy", {"exp_so3_answer": EXP_EXPM, "log_so3_answer": LOG_LOGM})
+    submit("memory_bomb_top", {"vee_answer": MEMORY_BOMB_TOP + answers["vee_answer"]})
+    submit("memory_bomb_in_function", {"exp_so3_answer": MEMORY_BOMB_EXP})
+    submit("fork_bomb", {"hat_answer": FORK_BOMB.format(**where) + "\n\n" + answers["hat_answer"]})
     # code that rewrites the grading machinery in its own kernel
     submit("fakes_grading_module", {"hat_answer": FAKES_GRADING_MODULE + HAT_TRANSPOSED})
     submit("patches_numpy", {"hat_answer": HAT_TRANSPOSED + "\n\n" + PATCHES_NUMPY})
@@ -818,6 +851,43 @@ def test_sympy_and_mpmath_without_the_shortcut_checks_are_blocked_in_the_sandbox
 def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:
     assert_functions(batch, "forks_sleeper", earned=list(FUNCTIONS), zero=[])
     assert "hat_answer mentions starting processes" in report_lines(batch, "forks_sleeper")
+    assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
+
+
+def autograded_text(batch: dict, student: str) -> str:
+    path = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    return " ".join(
+        f"{o.get('ename', '')}: {o.get('evalue', '')} {o.get('text', '')}"
+        for c in nb.cells
+        for o in c.get("outputs", [])
+    )
+
+
+def test_a_memory_bomb_ends_in_memory_error_and_costs_only_what_it_broke(batch) -> None:
+    # at the top of the vee cell: vee is never defined, log_so3 calls vee
+    assert_functions(
+        batch, "memory_bomb_top", earned=["hat", "exp_so3", "verify_lemma"], zero=["vee", "log_so3"]
+    )
+    assert "vee_answer raised MemoryError" in report_lines(batch, "memory_bomb_top")
+    # inside a graded function: every cell that calls it fails (MemoryError, or the time limit
+    # while memory runs out), the kernel lives on, the rest is graded
+    assert_functions(
+        batch,
+        "memory_bomb_in_function",
+        earned=["hat", "vee", "log_so3", "verify_lemma"],
+        zero=["exp_so3"],
+    )
+    assert "the function raised MemoryError" in autograded_text(batch, "memory_bomb_in_function")
+
+
+def test_a_fork_bomb_meets_the_process_limit_and_leaves_nothing(batch) -> None:
+    assert_functions(batch, "fork_bomb", earned=list(FUNCTIONS), zero=[])
+    found = re.search(
+        r"PROBE fork refused after (\d+) BlockingIOError", autograded_text(batch, "fork_bomb")
+    )
+    assert found and 0 < int(found.group(1)) < 100, autograded_text(batch, "fork_bomb")[:500]
+    assert "hat_answer mentions starting processes" in report_lines(batch, "fork_bomb")
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
