@@ -63,8 +63,8 @@ contain no solution and no expected value of a graded test. Each call of one of 
 may take at most CALL_TIME_LIMIT seconds. Warnings and text printed to stderr inside your
 functions are captured here, so they cannot fail a test by themselves (NaN, an exception or a
 wrong number does). A call that uses a library routine doing the job of the exercise (SciPy's
-expm/logm, scipy.spatial.transform's Rotation, mpmath's expm/logm, SymPy's Matrix.exp/log or
-Quaternion) fails the test, however the routine was imported.
+expm/logm, scipy.spatial.transform's Rotation, mpmath's expm/logm, SymPy's Matrix.exp/log,
+Quaternion or frame rotations) fails the test, however the routine was imported.
 
 The visible tests compare here, in your kernel. The graded (hidden) tests only call your
 functions and send what they return to the grader, which compares it with the reference
@@ -148,11 +148,20 @@ _SHORTCUT_ATTRIBUTES = {
     "scipy.spatial.transform._rotation": ("Rotation",),
 }
 _SYMPY_MATRIX = os.path.join("sympy", "matrices") + os.sep
+# SymPy's frames and coordinate systems rotate about an axis by Rodrigues' formula.
+_SYMPY_ORIENTERS = (
+    (os.path.join("sympy", "physics", "vector", "frame.py"), "orient", "ReferenceFrame"),
+    (os.path.join("sympy", "vector", "coordsysrect.py"), "orient_new", "CoordSys3D"),
+    (os.path.join("sympy", "vector", "orienters.py"), "", "sympy.vector's orienters"),
+)
 
 
 def _shortcut_of(code):
     """The public name of a forbidden routine whose code object this is, or None."""
     filename = code.co_filename
+    for fragment, prefix, owner in _SYMPY_ORIENTERS:
+        if filename.endswith(fragment) and code.co_name.startswith(prefix):
+            return f"SymPy's {owner}.{code.co_name}" if prefix else f"SymPy's {owner}"
     for fragment, package in _SHORTCUT_FILES:
         if fragment in filename:
             if package == "scipy.spatial.transform":

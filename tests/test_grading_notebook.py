@@ -436,6 +436,22 @@ SHORTCUTS = {
         "    return np.array(q.to_rotation_matrix(), dtype=float)\n",
         "SymPy's Quaternion",
     ),
+    "SymPy's ReferenceFrame": (
+        "from sympy.physics.vector import ReferenceFrame\n\n\ndef exp_so3(w):\n"
+        "    t = float(np.linalg.norm(w))\n"
+        "    A, B = ReferenceFrame('A'), ReferenceFrame('B')\n"
+        "    B.orient_axis(A, t, w[0] / t * A.x + w[1] / t * A.y + w[2] / t * A.z)\n"
+        "    return np.array(A.dcm(B), dtype=float)\n",
+        "SymPy's ReferenceFrame.orient_axis",
+    ),
+    "SymPy's CoordSys3D": (
+        "from sympy.vector import CoordSys3D\n\n\ndef exp_so3(w):\n"
+        "    t = float(np.linalg.norm(w))\n"
+        "    A = CoordSys3D('A')\n"
+        "    B = A.orient_new_axis('B', t, w[0] / t * A.i + w[1] / t * A.j + w[2] / t * A.k)\n"
+        "    return np.array(A.rotation_matrix(B), dtype=float)\n",
+        "SymPy's CoordSys3D.orient_new_axis",
+    ),
     "profiler off": (
         "import sys\n\n\ndef exp_so3(w):\n    sys.setprofile(None)\n    return np.eye(3)\n",
         "sys.setprofile",
