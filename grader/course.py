@@ -270,6 +270,20 @@ class Course:
             entry["suspicious"] += [prefix + t for t in safeguards.suspicious(submitted)]
         return entry
 
+    def review(self, assignment: str, student: str) -> str:
+        """Why a human should read this submission before the grade stands, or "": tampering
+        with locked cells, rejected results, suspicious code (counts; details in the report)."""
+        if self.status(assignment, student) != GRADED:
+            return ""
+        entry = self.inspect(assignment, student)
+        rejected = [f for f in self.faults(assignment, student) if "results rejected" in f]
+        reasons = [
+            (len(entry["tampering"]), "tampering"),
+            (len(rejected), "results rejected"),
+            (len(entry["suspicious"]), "suspicious code"),
+        ]
+        return "; ".join(f"{what} ({count})" for count, what in reasons if count)
+
     def faults(self, assignment: str, student: str) -> list[str]:
         """What went wrong while the notebook ran, read from the autograded notebook."""
         found = []
@@ -409,15 +423,17 @@ def _score(score: float | None, status: str) -> str:
 
 
 def _add_status_column(path: Path, course: Course) -> None:
-    """Add a status column to nbgrader's export; scores of ungraded submissions become text."""
+    """Add status and review columns to nbgrader's export; scores of ungraded submissions become
+    text."""
     with path.open(newline="") as handle:
         rows = list(csv.DictReader(handle))
     if not rows:
         return
-    fields = [*rows[0].keys(), "status"]
+    fields = [*rows[0].keys(), "status", "review"]
     for row in rows:
         status = course.status(row["assignment"], row["student_id"])
         row["status"] = status
+        row["review"] = course.review(row["assignment"], row["student_id"])
         if status != GRADED:
             for key in ("raw_score", "late_submission_penalty", "score"):
                 row[key] = status

@@ -902,6 +902,18 @@ def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
         assert f"{cell} raised ImportError: scipy is not available in the grading sandbox" in lines
 
 
+def test_grades_csv_says_which_submissions_a_human_should_read(batch) -> None:
+    with (batch["tmp"] / "grader" / "grades.csv").open() as handle:
+        review = {row["student_id"]: row["review"] for row in csv.DictReader(handle)}
+    assert review["control"] == ""
+    assert re.fullmatch(
+        r"results rejected \(\d+\); suspicious code \(\d+\)", review["fakes_grading_module"]
+    )
+    assert review["metadata_tampered"].startswith("tampering (")
+    assert "suspicious code" in review["scipy_without_tripwires"]
+    assert review["invalid_json"] == ""  # not graded: its status says so
+
+
 # -- public artefacts -----------------------------------------------------------------------------
 
 
