@@ -10,8 +10,10 @@ just before it starts the kernel. A deny list: every other system call is allowe
 - ``clone`` with any namespace flag fails with EPERM; ``clone3``, whose flags a filter cannot
   see, fails with ENOSYS, so that glibc falls back to ``clone`` (threads and fork keep working).
 - ``personality`` may only be queried (argument 0xffffffff): no turning ASLR off.
-- ``socket`` and ``socketpair`` fail with EAFNOSUPPORT for every address family but AF_UNIX:
-  no IP, netlink, packet or other sockets; the ZMQ ``ipc`` sockets are AF_UNIX.
+- ``socket`` and ``socketpair`` fail with EAFNOSUPPORT for every address family but AF_UNIX
+  and AF_NETLINK: no IP, packet or other sockets; the ZMQ ``ipc`` sockets are AF_UNIX, and
+  libzmq aborts the kernel when netlink is refused (it reads the interfaces at start). Netlink
+  reaches only the kernel's own, empty network namespace.
 - System calls of other ABIs (32-bit ``int 0x80``, x32) kill the process (libseccomp's
   default for a foreign architecture), so the list cannot be bypassed through them.
 """
