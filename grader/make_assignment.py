@@ -300,12 +300,15 @@ def _collect(func, inputs, quiet=False):
 
 
 def _verdicts(func, arguments, seconds, quiet=False):
-    """(value, problem) of func on each argument; a value that is not a bool becomes its repr."""
+    """(value, problem) of func on each argument. NumPy's and SymPy's True and False count as
+    bools; any other value that is not a bool becomes a text that says what it is."""
     results = []
     for argument in arguments:
         value, problem = _guarded(func, argument, seconds, quiet=quiet)
+        if problem is None and isinstance(value, (np.bool_, sp.logic.boolalg.BooleanAtom)):
+            value = bool(value)
         if problem is None and not isinstance(value, bool):
-            value = repr(value)[:200]
+            value = f"{value!r:.150} (of type {type(value).__name__}, not a bool)"
         results.append((value, problem))
         if problem is not None and problem.startswith("did not return"):
             break

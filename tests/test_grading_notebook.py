@@ -516,6 +516,27 @@ def test_the_graded_helpers_ignore_names_the_student_defines_later() -> None:
     assert sent == [{"grade_id": "g", "results": [[[2.0], None], [[4.0], None]]}]
 
 
+def test_verdicts_of_numpy_and_sympy_booleans_count_and_other_values_are_named() -> None:
+    namespace: dict = {"__name__": "__main__"}
+    exec(ma.HELPERS, namespace)
+    grading = sys.modules["so3_grading"]
+    sent = []
+    grading.report_verdicts.__globals__["_publish"] = sent.append
+    import sympy
+
+    answers = {"a": np.True_, "b": sympy.false, "c": None, "d": 1, "e": True}
+    with contextlib.redirect_stdout(io.StringIO()):
+        grading.report_verdicts("g", answers.get, [(key, key) for key in answers])
+    (payload,) = sent
+    assert payload["results"] == [
+        [True, None],
+        [False, None],
+        ["None (of type NoneType, not a bool)", None],
+        ["1 (of type int, not a bool)", None],
+        [True, None],
+    ]
+
+
 def test_report_sends_each_result_or_problem_and_drops_what_the_function_prints() -> None:
     namespace: dict = {"__name__": "__main__"}
     exec(ma.HELPERS, namespace)
