@@ -498,10 +498,21 @@ def test_a_log_calling_logm_fails_and_numpy_alone_passes(helpers) -> None:
         helpers["check"]("log_so3", "r", helpers["log_so3"], rotations, expected, atol=1e-12)
 
 
-def test_the_graded_helpers_ignore_names_the_student_defines_later() -> None:
+@pytest.fixture()
+def helpers_cell() -> tuple[dict, object, list]:
+    """The helpers cell run here: its namespace, the module so3_grading the graded cells use,
+    and the list that receives what report and report_verdicts send (instead of a display)."""
     namespace: dict = {"__name__": "__main__"}
     exec(ma.HELPERS, namespace)
-    grading = sys.modules["so3_grading"]
+    module = sys.modules["so3_grading"]
+    sent: list = []
+    module.report.__globals__["_publish"] = sent.append  # the private copy both helpers use
+    module.report.__globals__["CALL_TIME_LIMIT"] = 0.3
+    return namespace, module, sent
+
+
+def test_the_graded_helpers_ignore_names_the_student_defines_later(helpers_cell) -> None:
+    namespace, grading, sent = helpers_cell
     exec(
         "np = None\ndef unpack(text):\n    return None\ndef _call(f, x):\n    return x, None\n"
         "def compare(*args, **kwargs):\n    return None\n",
@@ -509,19 +520,16 @@ def test_the_graded_helpers_ignore_names_the_student_defines_later() -> None:
     )
     with pytest.raises(namespace["CheckError"], match="off by 1 "):
         grading.check("f", "r", lambda x: x + 1, [[1.0]], np.ones((1, 1)), atol=0)
-    sent = []
-    grading.report.__globals__["_publish"] = sent.append
     with contextlib.redirect_stdout(io.StringIO()):
         grading.report("g", lambda x: 2 * x, [[1.0], [2.0]])
     assert sent == [{"grade_id": "g", "results": [[[2.0], None], [[4.0], None]]}]
 
 
-def test_verdicts_of_numpy_and_sympy_booleans_count_and_other_values_are_named() -> None:
-    namespace: dict = {"__name__": "__main__"}
-    exec(ma.HELPERS, namespace)
-    grading = sys.modules["so3_grading"]
-    sent = []
-    grading.report_verdicts.__globals__["_publish"] = sent.append
+def test_verdicts_of_numpy_and_sympy_booleans_count_and_other_values_are_named(
+    helpers_cell,
+) -> None:
+    _namespace, grading, sent = helpers_cell
+    assert grading.report_verdicts.__globals__ is grading.report.__globals__
     import sympy
 
     answers = {"a": np.True_, "b": sympy.false, "c": None, "d": 1, "e": True}
@@ -537,13 +545,10 @@ def test_verdicts_of_numpy_and_sympy_booleans_count_and_other_values_are_named()
     ]
 
 
-def test_report_sends_each_result_or_problem_and_drops_what_the_function_prints() -> None:
-    namespace: dict = {"__name__": "__main__"}
-    exec(ma.HELPERS, namespace)
-    grading = sys.modules["so3_grading"]
-    grading.report.__globals__["CALL_TIME_LIMIT"] = 0.3
-    sent = []
-    grading.report.__globals__["_publish"] = sent.append
+def test_report_sends_each_result_or_problem_and_drops_what_the_function_prints(
+    helpers_cell,
+) -> None:
+    _namespace, grading, sent = helpers_cell
 
     def chatty(x):
         print("debugging output")
