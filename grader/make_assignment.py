@@ -1248,7 +1248,12 @@ def judge(
     try:
         return test.judge(source, payloads, reference)
     except RejectedResultsError as problem:
-        return f"{test.function}: {test.regime}: {problem}; 0 points."
+        return rejection(test, problem)
+
+
+def rejection(test: HiddenTest | LemmaTest, problem: RejectedResultsError) -> str:
+    """The message for results the grader refuses to judge, e.g. sent twice."""
+    return f"{test.function}: {test.regime}: results rejected: {problem}; 0 points."
 
 
 def generate() -> nbformat.NotebookNode:

@@ -411,7 +411,7 @@ class CompareResults(NbGraderPreprocessor):
         try:
             message = test.judge(source, payloads, reference)
         except make_assignment.RejectedResultsError as problem:
-            what = f"{test.function}: {test.regime}: results rejected: {problem}; 0 points."
+            what = make_assignment.rejection(test, problem)
             self.log.warning("%s: %s", test.grade_id, what)
             cell.outputs.append(_error(REJECTED, what))
             return
