@@ -363,10 +363,10 @@ def test_grades_by_question_has_every_grade_cell_per_student(course) -> None:
 
 
 def hidden_material(course: dict) -> list[str]:
-    """Strings that only the instructor may see: blobs, hidden-test and solution lines."""
-    strings = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "END SOLUTION"]
+    """Strings that only the instructor may see: hidden inputs, hidden-test and solution lines."""
+    strings = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "END SOLUTION", "grading.report("]
     for cell in course["source"].cells:
-        strings += re.findall(r'(?:unpack|sealed)\("([A-Za-z0-9+/=]{40})', cell.source)
+        strings += re.findall(r'unpack\("([A-Za-z0-9+/=]{40})', cell.source)
     for code in course["answers"].values():
         strings += [
             line.strip()
