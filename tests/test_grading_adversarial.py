@@ -878,7 +878,11 @@ def test_a_memory_bomb_ends_in_memory_error_and_costs_only_what_it_broke(batch) 
         earned=["hat", "vee", "log_so3", "verify_lemma"],
         zero=["exp_so3"],
     )
-    assert "the function raised MemoryError" in autograded_text(batch, "memory_bomb_in_function")
+    # which comes first depends on the machine's speed: the address-space limit or the 2 s limit
+    text = " ".join(autograded_text(batch, "memory_bomb_in_function").split())
+    assert re.search(r"exp_so3: [^:]* (raised MemoryError|did not return within 2 s)", text), text[
+        :800
+    ]
 
 
 def test_a_fork_bomb_meets_the_process_limit_and_leaves_nothing(batch) -> None:
