@@ -1,9 +1,12 @@
-"""What the grading tests share: a copy of the course to grade in, and the answers a student
-would type. (Not a test module; the grading tests import it.)"""
+"""What the grading tests share: a copy of the course to grade in, the answers a student
+would type, and polling until processes are gone. (Not a test module; the grading tests
+import it.)"""
 
 from __future__ import annotations
 
 import shutil
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import nbformat
@@ -45,3 +48,13 @@ def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
         for cell in source.cells
         if cell.metadata.get("nbgrader", {}).get("solution")
     }
+
+
+def wait_until(predicate: Callable[[], object], seconds: float = 30.0) -> bool:
+    """Poll ``predicate`` until it is true or ``seconds`` have passed; return its last value."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return bool(predicate())

@@ -26,7 +26,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from tests.course_copy import copy_course, solution_code
+from tests.course_copy import copy_course, solution_code, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -332,15 +332,6 @@ def host_processes(marker: str, under: str) -> list[str]:
             shown = cmdline.replace(b"\0", b" ")[:200]
             found.append(f"{entry.name}: {shown!r} in {cwd}")
     return found
-
-
-def wait_until(predicate, seconds: float = 20.0) -> bool:
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.25)
-    return bool(predicate())
 
 
 def course_env() -> dict[str, str]:

@@ -291,9 +291,7 @@ def helpers() -> dict:
 
 
 def test_source_solution_passes_every_hidden_test() -> None:
-    from solutions import exp_so3, hat, log_so3, vee
-
-    tests = [*ma.hidden_tests(hat, vee, exp_so3, log_so3), ma.LemmaTest()]
+    tests = ma.all_tests()
     assert ma.failed_checks(tests) == []
 
 

@@ -14,7 +14,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,7 +25,7 @@ from nbclient.exceptions import DeadKernelError
 from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
-from tests.course_copy import copy_course
+from tests.course_copy import copy_course, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 SANDBOX = REPO / "grader" / "sandbox"
@@ -91,16 +90,6 @@ def host_pids(marker: str) -> list[int]:
             if marker.encode() in cmdline:
                 pids.append(int(entry.name))
     return pids
-
-
-def wait_until(predicate, seconds: float = 30.0) -> bool:
-    """Poll ``predicate`` until it is true or ``seconds`` have passed; return its last value."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.2)
-    return bool(predicate())
 
 
 def kernel_host_pid(kernel: Kernel) -> int:
