@@ -24,10 +24,11 @@ help:
 	@echo "make bench      benchmarks; table in bench/RESULTS.md"
 
 # The virtual environment, (re)built whenever requirements.txt changes.
-$(STAMP): requirements.txt
+$(STAMP): requirements.txt pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps -e .
 	@touch $@
 
 venv: $(STAMP)
@@ -57,19 +58,19 @@ test: $(STAMP) debs lint book
 	$(PY) -m pytest $(PYTEST_FLAGS)
 
 release: $(STAMP)
-	$(PY) grader/course.py release $(ASSIGNMENT)
+	$(PY) -m grader.course release $(ASSIGNMENT)
 
 autograde: $(STAMP) debs
-	$(PY) grader/course.py autograde $(ASSIGNMENT)
+	$(PY) -m grader.course autograde $(ASSIGNMENT)
 
 feedback: $(STAMP)
-	$(PY) grader/course.py feedback $(ASSIGNMENT)
+	$(PY) -m grader.course feedback $(ASSIGNMENT)
 
 grades: $(STAMP)
-	$(PY) grader/course.py grades
+	$(PY) -m grader.course grades
 
 bench: $(STAMP)
-	$(PY) bench/run.py
+	$(PY) -m bench.run
 
 clean: book-clean
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis tests/artifacts

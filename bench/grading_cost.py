@@ -51,7 +51,7 @@ def _env(sandbox: bool | None = None) -> dict[str, str]:
 
 def _course_py(course: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "grader/course.py", *args],
+        [sys.executable, "-m", "grader.course", *args],
         cwd=course,
         capture_output=True,
         text=True,
@@ -210,7 +210,7 @@ def autograde(n: int, workdir: Path, sandbox: bool | None = None) -> tuple[Autog
     course = released_course(workdir / f"course-{n}-{sandbox}")
     make_submissions(course, [f"student{i:03d}" for i in range(1, n + 1)])
     wall, cpu, (result,) = _run_monitored(
-        [[sys.executable, "grader/course.py", "autograde", ASSIGNMENT]], course, _env(sandbox)
+        [[sys.executable, "-m", "grader.course", "autograde", ASSIGNMENT]], course, _env(sandbox)
     )
     lines = re.findall(
         r"^\[\d+/\d+\] \S+: graded, ([\d.]+)/([\d.]+) points \(([\d.]+) s\)$",

@@ -22,15 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import book_build, grading_cost, numerics
+
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
-for folder in (ROOT, BENCH):  # `solutions` and the modules of this folder
-    if str(folder) not in sys.path:
-        sys.path.insert(0, str(folder))
-
-import book_build  # noqa: E402
-import grading_cost  # noqa: E402
-import numerics  # noqa: E402
 
 EXP_GOAL, LOG_GOAL = 1.0, 2.0  # speed vs SciPy at 1e6 rotations
 GOAL_BATCH = 10**6

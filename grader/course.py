@@ -42,11 +42,9 @@ from sqlalchemy.exc import SAWarning
 from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
-GRADER = Path(__file__).resolve().parent
-if str(GRADER) not in sys.path:
-    sys.path.insert(0, str(GRADER))
+from grader import safeguards
 
-import safeguards  # noqa: E402 (next to this file)
+GRADER = Path(__file__).resolve().parent
 
 DEFAULT_ASSIGNMENT = "so3-exp-log"
 GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"

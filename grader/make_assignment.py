@@ -26,9 +26,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import checks
 import nbformat
 import numpy as np
+
+from grader import checks
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
@@ -1008,8 +1009,6 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
 
 def reference_functions() -> dict[str, Callable]:
     """The reference implementations of the graded functions, from ``solutions/``."""
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
     from solutions import exp_so3, hat, log_so3, vee
 
     return {"hat": hat, "vee": vee, "exp_so3": exp_so3, "log_so3": log_so3}

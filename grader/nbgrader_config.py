@@ -15,7 +15,6 @@ course root is the repository root, so paths below are relative to it. Environme
 """
 
 import os
-import sys
 from pathlib import Path
 
 from nbconvert.preprocessors import ClearMetadataPreprocessor, CSSHTMLHeaderPreprocessor
@@ -36,10 +35,8 @@ c = get_config()  # noqa: F821 (provided by traitlets when it loads this file)
 
 GRADER = Path(__file__).resolve().parent
 ROOT = GRADER.parent
-if str(GRADER) not in sys.path:
-    sys.path.insert(0, str(GRADER))
 
-from safeguards import (  # noqa: E402 (found through the path above)
+from grader.safeguards import (  # noqa: E402 (after get_config, as traitlets loads this file)
     ClearHiddenTestsOfTestCells,
     CompareResults,
     FeedbackOutputs,

@@ -23,8 +23,6 @@ import copy
 import re
 from pathlib import Path
 
-import checks
-import make_assignment
 import nbformat
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat import NotebookNode
@@ -33,6 +31,8 @@ from nbgrader.api import Gradebook
 from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
 from nbgrader.utils import compute_checksum, is_grade, is_locked, is_solution
 from traitlets import Integer, Unicode
+
+from grader import checks, make_assignment
 
 KERNEL_DIED = "KernelDied"
 NOT_RUN = "NotRunKernelDied"

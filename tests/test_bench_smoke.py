@@ -20,7 +20,7 @@ pytestmark = pytest.mark.slow
 def smoke(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("bench") / "RESULTS.md"
     result = subprocess.run(
-        [sys.executable, "bench/run.py", "--smoke", "--output", str(out)],
+        [sys.executable, "-m", "bench.run", "--smoke", "--output", str(out)],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -343,7 +343,7 @@ def course_env() -> dict[str, str]:
 
 def run_course(tmp: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [PY, "grader/course.py", *args],
+        [PY, "-m", "grader.course", *args],
         cwd=tmp,
         capture_output=True,
         text=True,
@@ -524,9 +524,7 @@ def batch(tmp_path_factory) -> dict:
 def scores_of_the_real_tests(batch: dict, overrides: dict[str, str]) -> dict[str, float]:
     """Per grade id, what the instructor's hidden tests give this answer code, run here (no
     kernel, no notebook): the oracle for a submission whose test cells were tampered with."""
-    sys.path.insert(0, str(ROOT / "grader"))
-    sys.path.insert(0, str(ROOT))
-    import make_assignment as ma
+    from grader import make_assignment as ma
 
     tests = ma.all_tests()
     order = ("hat_answer", "vee_answer", "exp_so3_answer", "log_so3_answer", "verify_lemma_answer")
@@ -972,7 +970,8 @@ def test_a_second_run_gives_the_same_grades_and_an_interrupted_run_loses_none(ba
     process = subprocess.Popen(
         [
             PY,
-            "grader/course.py",
+            "-m",
+            "grader.course",
             "autograde",
             ASSIGNMENT,
             "--student",

@@ -132,7 +132,7 @@ def course(tmp_path_factory) -> dict:
     tmp = tmp_path_factory.mktemp("course")
     copy_course(tmp)
 
-    release = run("grader/course.py", "release", cwd=tmp)
+    release = run("-m", "grader.course", "release", cwd=tmp)
     released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     source = nbformat.read(tmp / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = solution_code(source)
@@ -172,9 +172,9 @@ def course(tmp_path_factory) -> dict:
     broken.mkdir(parents=True)
     (broken / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": "code", "source": ')
 
-    autograde = run("grader/course.py", "autograde", cwd=tmp, check=False)
-    feedback = run("grader/course.py", "feedback", cwd=tmp)
-    grades = run("grader/course.py", "grades", cwd=tmp)
+    autograde = run("-m", "grader.course", "autograde", cwd=tmp, check=False)
+    feedback = run("-m", "grader.course", "feedback", cwd=tmp)
+    grades = run("-m", "grader.course", "grades", cwd=tmp)
     with (tmp / "grader" / "grades-by-question.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     with (tmp / "grader" / "grades.csv").open() as handle:
@@ -457,7 +457,7 @@ def test_grading_without_the_sandbox_gives_the_same_scores(course, tmp_path) -> 
     env.pop("SO3_GRADEBOOK_URL", None)
     for command in ("release", "autograde", "grades"):
         result = subprocess.run(
-            [PY, "grader/course.py", command],
+            [PY, "-m", "grader.course", command],
             cwd=tmp_path,
             capture_output=True,
             text=True,

@@ -18,10 +18,9 @@ import pytest
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "grader"))
+from grader import make_assignment as ma
 
-import make_assignment as ma  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3")
 GRADED = (*FUNCTIONS, "verify_lemma")

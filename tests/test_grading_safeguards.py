@@ -4,16 +4,14 @@
 from __future__ import annotations
 
 import copy
-import sys
 from pathlib import Path
 
 import nbformat
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "grader"))
+from grader import safeguards
 
-import safeguards  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def meta(grade_id: str, **flags) -> dict:

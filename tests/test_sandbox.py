@@ -880,11 +880,8 @@ def test_the_shortcut_checks_of_the_helpers_still_fail_blocked_routines(kernel: 
     """The notebook's grading helpers in the sandbox: a call of SymPy's Matrix.exp still fails
     their check with their own message (the tripwire replaces the attribute on MatrixBase);
     mpmath and Quaternion calls fail with the startup file's RuntimeError."""
-    sys.path.insert(0, str(REPO / "grader"))
-    try:
-        import make_assignment as ma
-    finally:
-        sys.path.remove(str(REPO / "grader"))
+    from grader import make_assignment as ma
+
     out, error = kernel.run(ma.HELPERS + "\n" + ma.SOLUTION_HAT)
     assert error is None, out
     messages = {}

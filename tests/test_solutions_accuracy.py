@@ -22,7 +22,6 @@ error <= 1e-15 below t = 1e-6, and ``|exp(log R) - R| <= 4e-15``.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import mpmath
@@ -31,8 +30,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # also under a bare `pytest`, not only `python -m pytest`
-    sys.path.insert(0, str(ROOT))
 
 from solutions import exp_so3, log_so3, log_so3_axis_angle  # noqa: E402
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +18,6 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # also under a bare `pytest`, not only `python -m pytest`
-    sys.path.insert(0, str(ROOT))
 
 from solutions import (  # noqa: E402
     exp_so3,
