@@ -5,19 +5,21 @@ PYTHON     ?= python3.11
 VENV       := .venv
 PY         := $(VENV)/bin/python
 STAMP      := $(VENV)/.requirements-installed
-ASSIGNMENT ?= so3-exp-log
+# Empty: every assignment under notebooks/ (a folder with a catalogue.toml).
+ASSIGNMENT ?=
 DEBS       := chromium bubblewrap python3-seccomp
 JB_FLAGS   := -W -n --keep-going
 # Two workers (the machines have 2 cores); a test module stays on one worker, so its
 # module-scoped fixtures (one autograde batch each) run once.
 PYTEST_FLAGS ?= -n 2 --dist loadfile
 
-.PHONY: help venv debs book book-clean test lint release autograde feedback grades bench clean
+.PHONY: help venv debs book book-clean test check lint release autograde feedback grades bench clean
 
 help:
 	@echo "make book       build the HTML book into _build/html"
 	@echo "make test       lint + the whole test suite (builds the book first)"
-	@echo "make release    student version of ASSIGNMENT into grader/release/"
+	@echo "make check      lint + the fast tests (not marked slow), for work in progress"
+	@echo "make release    student version of every assignment (or ASSIGNMENT) into grader/release/"
 	@echo "make autograde  grade every submission under grader/submitted/"
 	@echo "make feedback   feedback HTML per student under grader/feedback/"
 	@echo "make grades     grader/grades.csv and grader/grades-by-question.csv"
@@ -28,7 +30,7 @@ $(STAMP): requirements.txt pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
-	$(PY) -m pip install --quiet --no-deps -e .
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $@
 
 venv: $(STAMP)
@@ -57,6 +59,10 @@ lint: $(STAMP)
 test: $(STAMP) debs lint book
 	$(PY) -m pytest $(PYTEST_FLAGS)
 
+# The fast tier: lint and the tests not marked slow (no book build, no sandboxed kernel).
+check: $(STAMP) lint
+	$(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
+
 release: $(STAMP)
 	$(PY) -m grader.course release $(ASSIGNMENT)
 
@@ -67,7 +73,7 @@ feedback: $(STAMP)
 	$(PY) -m grader.course feedback $(ASSIGNMENT)
 
 grades: $(STAMP)
-	$(PY) -m grader.course grades
+	$(PY) -m grader.course grades $(ASSIGNMENT)
 
 bench: $(STAMP)
 	$(PY) -m bench.run

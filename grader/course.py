@@ -1,9 +1,12 @@
 """Instructor commands of the course, on top of nbgrader's API (instructors only).
 
-    python grader/course.py release   [assignment]  student version -> grader/release/<a>/
-    python grader/course.py autograde [assignment]  grade grader/submitted/<student>/<a>/
-    python grader/course.py feedback  [assignment]  HTML -> grader/feedback/<student>/<a>/
-    python grader/course.py grades    [assignment]  grader/grades.csv, grades-by-question.csv
+    python -m grader.course release   [assignment]  student version -> grader/release/<a>/
+    python -m grader.course autograde [assignment]  grade grader/submitted/<student>/<a>/
+    python -m grader.course feedback  [assignment]  HTML -> grader/feedback/<student>/<a>/
+    python -m grader.course grades    [assignment]  grader/grades.csv, grades-by-question.csv
+
+Without an assignment, each command acts on every assignment: every folder under
+``notebooks/`` with a ``catalogue.toml`` (``grader.catalogue``).
 
 The configuration (folders, gradebook URL, kernel, timeouts) is read from
 ``grader/nbgrader_config.py`` next to this file; nothing here overrides it, so a different
@@ -13,7 +16,9 @@ line per student and, at the end, every submission that could not be graded (exi
 there is one). Before grading it backs up an SQLite gradebook (``grader/backups/``); for each
 student it names tampering with read-only or test cells, faults (kernel death, time-outs, cut
 output, errors outside the tests) and library shortcuts, and writes all of it to
-``grader/reports/autograde-<assignment>.json`` and ``.txt`` (rewritten after every student).
+``grader/reports/autograde-<assignment>.json`` and ``.txt`` (rewritten after every student),
+with the verdict of every graded cell as the grader recorded it (``safeguards.record_path``).
+``grades`` reads that report; nothing re-inspects a submission after autograde.
 ``--student NAME`` (repeatable) grades only those students.
 """
 
@@ -43,13 +48,11 @@ from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
 from grader import safeguards
+from grader.catalogue import REJECTED, Assignment, CatalogueError, assignment_folders
 
 GRADER = Path(__file__).resolve().parent
-
-DEFAULT_ASSIGNMENT = "so3-exp-log"
 GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
 KEEP_BACKUPS = 20
-SHORTCUT = re.compile(r"^(\w+) (calls \S+?|reads grading data \([^)]*\)|runs while a thread[^:]*):")
 
 
 def load_config() -> Config:
@@ -73,6 +76,23 @@ class Course:
 
     def gradebook(self) -> Gradebook:
         return Gradebook(self.coursedir.db_url, self.coursedir.course_id)
+
+    def assignments(self) -> list[str]:
+        """Every assignment of the course: the folders of the source folder with a catalogue."""
+        return [folder.name for folder in assignment_folders(self.folder("source"))]
+
+    def assignment(self, name: str) -> Assignment:
+        """The catalogue of an assignment (CatalogueError if it has none or a broken one)."""
+        folder = self.folder("source") / name
+        if not (folder / "catalogue.toml").is_file():
+            raise CatalogueError(f"{folder} is not an assignment (no catalogue.toml)")
+        return Assignment.load(folder)
+
+    def record_directory(self) -> Path:
+        return Path(self.config.CompareResults.record_directory)
+
+    def report_path(self, assignment: str) -> Path:
+        return GRADER / "reports" / f"autograde-{assignment}.json"
 
     def submitted_students(self, assignment: str) -> list[str]:
         """Students with a folder grader/submitted/<student>/<assignment>/, sorted."""
@@ -102,6 +122,17 @@ class Course:
         source = self.folder("source") / assignment
         if not source.is_dir():
             print(f"no source folder {source}", file=sys.stderr)
+            return 1
+        try:
+            catalogue = self.assignment(assignment)
+            notebook = nbformat.read(source / f"{catalogue.notebook}.ipynb", as_version=4)
+        except (CatalogueError, OSError) as error:
+            print(f"release of {assignment} failed: {error}", file=sys.stderr)
+            return 1
+        mismatches = catalogue.mismatches(notebook)
+        if mismatches:
+            print(f"release of {assignment} failed: the notebook and catalogue.toml disagree:",
+                  *mismatches, sep="\n  ", file=sys.stderr)  # fmt: skip
             return 1
         result = self.api.generate_assignment(assignment, force=True, create=True)
         if not result["success"]:
@@ -134,6 +165,19 @@ class Course:
         if not released.is_dir():
             print(f"no student version {released}: run `course.py release` first", file=sys.stderr)
             return 1
+        try:
+            catalogue = self.assignment(assignment)
+            student_version = nbformat.read(released / f"{catalogue.notebook}.ipynb", 4)
+        except (CatalogueError, OSError) as error:
+            print(f"cannot grade {assignment}: {error}", file=sys.stderr)
+            return 1
+        if catalogue.mismatches(student_version, calls=False):
+            print(
+                f"the student version of {assignment} does not match its catalogue.toml "
+                "(changed after the release?): release the assignment again",
+                file=sys.stderr,
+            )
+            return 1
         sandboxed = os.environ.get("SO3_SANDBOX", "1") != "0"
         print(
             "sandbox: on (grader/sandbox)"
@@ -144,7 +188,7 @@ class Course:
         backup = self.backup_gradebook()
         if backup is not None:
             print(f"gradebook backed up to {_shown(backup, self.root)}", flush=True)
-        previous = GRADER / "reports" / f"autograde-{assignment}.json"
+        previous = self.report_path(assignment)
         kept = {}
         if only and previous.is_file():  # a partial run updates the last full report
             kept = json.loads(previous.read_text()).get("students", {})
@@ -167,6 +211,8 @@ class Course:
             if student not in known:
                 print(f"warning: unknown student {student!r}: adding to the gradebook", flush=True)
             entry = self.inspect(assignment, student)
+            for name in self.notebook_names(assignment):
+                self.record_of(assignment, student, name).unlink(missing_ok=True)
             start = time.monotonic()
             result = self.api.autograde(assignment, student, force=True, create=True)
             seconds = time.monotonic() - start
@@ -177,9 +223,7 @@ class Course:
                 with self.gradebook() as gb:
                     submission = gb.find_submission(assignment, student)
                     score, max_score = submission.score, submission.max_score
-                entry.update(
-                    score=score, max_score=max_score, faults=self.faults(assignment, student)
-                )
+                entry.update(score=score, max_score=max_score, **self.recorded(assignment, student))
                 print(
                     f"{prefix} graded, {score:g}/{max_score:g} points ({seconds:.1f} s)", flush=True
                 )
@@ -268,57 +312,42 @@ class Course:
             entry["suspicious"] += [prefix + t for t in safeguards.suspicious(submitted)]
         return entry
 
-    def review(self, assignment: str, student: str) -> str:
+    def review(self, assignment: str, student: str, reports: dict | None = None) -> str:
         """Why a human should read this submission before the grade stands, or "": tampering
-        with locked cells, rejected results, suspicious code (counts; details in the report)."""
+        with locked cells, rejected results, suspicious code (counts; details in the report),
+        as autograde recorded them in the assignment's report."""
         if self.status(assignment, student) != GRADED:
             return ""
-        entry = self.inspect(assignment, student)
-        rejected = [f for f in self.faults(assignment, student) if "results rejected" in f]
+        reports = {} if reports is None else reports
+        if assignment not in reports:
+            path = self.report_path(assignment)
+            reports[assignment] = json.loads(path.read_text()) if path.is_file() else {}
+        entry = reports[assignment].get("students", {}).get(student, {})
+        cells = entry.get("cells", {}).values()
         reasons = [
-            (len(entry["tampering"]), "tampering"),
-            (len(rejected), "results rejected"),
-            (len(entry["suspicious"]), "suspicious code"),
+            (len(entry.get("tampering", [])), "tampering"),
+            (sum(1 for cell in cells if cell.get("status") == REJECTED), "results rejected"),
+            (len(entry.get("suspicious", [])), "suspicious code"),
         ]
         return "; ".join(f"{what} ({count})" for count, what in reasons if count)
 
-    def faults(self, assignment: str, student: str) -> list[str]:
-        """What went wrong while the notebook ran, read from the autograded notebook."""
-        found = []
-        folder = self.folder("autograded") / student / assignment
-        for name in self.notebook_names(assignment):
-            nb = nbformat.read(folder / f"{name}.ipynb", as_version=4)
-            not_run = 0
-            for index, cell in enumerate(nb.cells):
-                if cell.cell_type != "code":
-                    continue
-                meta = cell.metadata.get("nbgrader", {})
-                label = meta.get("grade_id") or f"cell {index + 1}"
-                for output in cell.outputs:
-                    if output.output_type == "stream" and safeguards.TRUNCATED in output.text:
-                        found.append(f"output of {label} cut (too long)")
-                    if output.output_type != "error":
-                        continue
-                    ename, evalue = output.ename, " ".join(str(output.evalue).split())
-                    if ename == safeguards.KERNEL_DIED:
-                        found.append(f"{evalue.replace('this cell', label)}; later cells score 0")
-                    elif ename == safeguards.NOT_RUN:
-                        not_run += 1
-                    elif ename == safeguards.REJECTED:
-                        found.append(f"{label}: {evalue}"[:300])
-                    elif ename == "KeyboardInterrupt":
-                        pass  # the interrupt of a cell timeout, reported as such
-                    elif ename == "CellTimeoutError":
-                        found.append(f"{label} ran past the cell time limit and was interrupted")
-                    elif "did not return within" in evalue:
-                        found.append(f"{label}: a call did not return in time (an endless loop?)")
-                    elif match := SHORTCUT.match(evalue):
-                        found.append(f"shortcut in {label}: {match.group(1)} {match.group(2)}")
-                    elif not meta.get("grade"):
-                        found.append(f"{label} raised {ename}: {evalue}"[:200])
-            if not_run:
-                found.append(f"{not_run} later code cell(s) not run")
-        return found
+    def record_of(self, assignment: str, student: str, notebook: str) -> Path:
+        return safeguards.record_path(self.record_directory(), assignment, student, notebook)
+
+    def recorded(self, assignment: str, student: str) -> dict:
+        """What the grader recorded while grading a submission: the faults (kind, cell, text)
+        and the verdict of every graded cell, by grade id (prefixed by the notebook's name
+        when the assignment has several)."""
+        faults, cells = [], {}
+        names = self.notebook_names(assignment)
+        for name in names:
+            record = safeguards.read_record(self.record_of(assignment, student, name)) or {}
+            prefix = "" if len(names) == 1 else f"{name}: "
+            for fault in record.get("faults", []):
+                faults.append({**fault, "text": prefix + fault["text"], "notebook": name})
+            for grade_id, verdict in record.get("cells", {}).items():
+                cells[prefix + grade_id] = {**verdict, "notebook": name}
+        return {"faults": faults, "cells": cells}
 
     def write_report(self, report: dict) -> list[Path]:
         """grader/reports/autograde-<assignment>.json and .txt."""
@@ -428,10 +457,11 @@ def _add_status_column(path: Path, course: Course) -> None:
     if not rows:
         return
     fields = [*rows[0].keys(), "status", "review"]
+    reports = {}
     for row in rows:
         status = course.status(row["assignment"], row["student_id"])
         row["status"] = status
-        row["review"] = course.review(row["assignment"], row["student_id"])
+        row["review"] = course.review(row["assignment"], row["student_id"], reports)
         if status != GRADED:
             for key in ("raw_score", "late_submission_penalty", "score"):
                 row[key] = status
@@ -465,7 +495,7 @@ def _finding_lines(entry: dict, limit: int | None = 6) -> list[str]:
     lines += [f"tampering: {t}" for t in shown]
     if len(tampering) > len(shown):
         lines.append(f"tampering: ... and {len(tampering) - len(shown)} more (see the report)")
-    lines += [f"fault: {f}" for f in entry.get("faults", [])]
+    lines += [f"fault: {fault['text']}" for fault in entry.get("faults", [])]
     lines += [f"suspicious: {s}" for s in entry.get("suspicious", [])]
     return lines
 
@@ -491,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
         "assignment",
         nargs="?",
         default=None,
-        help=f"assignment name (default {DEFAULT_ASSIGNMENT}; for grades: every assignment)",
+        help="assignment name (default: every folder under notebooks/ with a catalogue.toml)",
     )
     parser.add_argument(
         "--student", action="append", help="autograde: only this student (repeatable)"
@@ -502,10 +532,19 @@ def main(argv: list[str] | None = None) -> int:
     course = Course()
     if args.command == "grades":
         return course.grades(args.assignment)
-    assignment = args.assignment or DEFAULT_ASSIGNMENT
-    if args.command == "autograde":
-        return course.autograde(assignment, args.student)
-    return getattr(course, args.command)(assignment)
+    names = [args.assignment] if args.assignment else course.assignments()
+    if not names:
+        print(f"no assignment under {course.folder('source')} (no catalogue.toml)", file=sys.stderr)
+        return 1
+    status = 0
+    for name in names:
+        if len(names) > 1:
+            print(f"== {name}", flush=True)
+        if args.command == "autograde":
+            status |= course.autograde(name, args.student)
+        else:
+            status |= getattr(course, args.command)(name)
+    return status
 
 
 if __name__ == "__main__":

@@ -40,6 +40,7 @@ from grader.safeguards import (  # noqa: E402 (after get_config, as traitlets lo
     ClearHiddenTestsOfTestCells,
     CompareResults,
     FeedbackOutputs,
+    ProvideInputs,
     RestoreCells,
     SafeExecute,
 )
@@ -55,9 +56,19 @@ c.CourseDirectory.solution_directory = "grader/solution"
 c.CourseDirectory.db_url = os.environ.get(
     "SO3_GRADEBOOK_URL", "sqlite:///" + str(GRADER / "gradebook.db")
 )
-# Only the notebook of the exercise is part of the assignment; nothing else from its folder is
-# copied into the student version.
-c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback", "*.md"]
+# An assignment folder (notebooks/<assignment>/) holds its notebook, the test helpers
+# grading.py (released beside it), its catalogue of graded tests and their input generators.
+# The catalogue and the generators stay with the instructor: they are not released, and not
+# copied into the folders the submissions run in.
+c.CourseDirectory.ignore = [
+    ".ipynb_checkpoints",
+    "*.pyc",
+    "__pycache__",
+    "feedback",
+    "*.md",
+    "catalogue.toml",
+    "generators.py",
+]
 
 # Grading: a cell that runs longer than this is interrupted (its cell scores 0, the rest of the
 # notebook still runs). Each call of a student function has its own, shorter limit inside the
@@ -73,8 +84,9 @@ if os.environ.get("SO3_KERNEL_NAME"):
 # the instructor's source of every locked cell from the gradebook (OverwriteCells). Execution
 # never credits a cell after the kernel died and keeps at most SO3_MAX_OUTPUT characters of
 # output per cell (SafeExecute), then at most 1000 lines (nbgrader's LimitOutput). The graded
-# cells only send the student's results; CompareResults judges them here, in the grading
-# process, against the reference solutions/ (the expected values never enter the kernel).
+# cells only send the student's results on the inputs ProvideInputs made from the catalogue;
+# CompareResults judges them here, in the grading process, against the reference solutions/
+# (the expected values never enter the kernel).
 c.Autograde.sanitize_preprocessors = [
     ClearOutput,
     DeduplicateIds,
@@ -84,6 +96,7 @@ c.Autograde.sanitize_preprocessors = [
     CheckCellMetadata,
 ]
 c.Autograde.autograde_preprocessors = [
+    ProvideInputs,
     SafeExecute,
     CompareResults,
     IgnorePattern,
@@ -94,6 +107,13 @@ c.Autograde.autograde_preprocessors = [
     CheckCellMetadata,
 ]
 c.RestoreCells.release_directory = str(ROOT / "grader" / "release")
+# The catalogues are read from the assignment folders; what grading found (verdicts, faults) is
+# recorded per submitted notebook under grader/reports/records/ (see safeguards.record_path).
+for name in ("ProvideInputs", "CompareResults"):
+    c[name].source_directory = str(ROOT / "notebooks")
+RECORDS = GRADER / "reports" / "records"
+c.CompareResults.record_directory = str(RECORDS)
+c.FeedbackOutputs.record_directory = str(RECORDS)
 c.SafeExecute.max_output_bytes = int(os.environ.get("SO3_MAX_OUTPUT", "100000"))
 c.LimitOutput.max_lines = 1000
 

@@ -1,6 +1,6 @@
 """Safeguards of autograding against broken and hostile submissions (instructors only).
 
-Used by ``grader/nbgrader_config.py`` (the two preprocessors) and ``grader/course.py`` (the
+Used by ``grader/nbgrader_config.py`` (the preprocessors) and ``grader/course.py`` (the
 comparison that names tampering in the report):
 
 - ``tampering(submitted, released)``: how a submitted notebook differs from the released one in
@@ -10,16 +10,24 @@ comparison that names tampering in the report):
   submission is put back and every known cell gets its released nbgrader metadata and type back
   (nbgrader's own ``OverwriteCells``, which runs next, then restores the instructor's source of
   every locked cell, hidden tests included, from the gradebook);
+- ``ProvideInputs``: before execution, writes the inputs of the graded tests, made from the
+  assignment's catalogue, into the folder the notebook runs in (read-only in the sandbox);
 - ``SafeExecute``: nbgrader's ``Execute`` that never credits a cell after the kernel died (each
   later code cell gets an error output, so it scores 0) and caps the output kept per cell;
 - ``CompareResults``: after execution, judges each graded cell here, in the grading process:
   the cell only sent what the student's function returned; the expected values are computed
-  from the reference ``solutions/`` and never reach the student's kernel.
+  from the reference ``solutions/`` and never reach the student's kernel;
+- ``FeedbackOutputs``: the feedback keeps only what the grader recorded.
+
+What grading found is recorded as data, per notebook (``record_path``): the verdict of each
+graded cell and the faults of the run (kind, cell, text); the report, the feedback and the
+CSV files read it.
 """
 
 from __future__ import annotations
 
 import copy
+import json
 import re
 from pathlib import Path
 
@@ -27,25 +35,31 @@ import nbformat
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
-from nbgrader.api import Gradebook
 from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
 from nbgrader.utils import compute_checksum, is_grade, is_locked, is_solution
 from traitlets import Integer, Unicode
 
-from grader import checks, make_assignment
+from grader.catalogue import ERROR, PASSED, REJECTED, Assignment, verdict
+from grader.kernel import grading
 
 KERNEL_DIED = "KernelDied"
 NOT_RUN = "NotRunKernelDied"
-REJECTED = "ResultsRejected"
+RESULTS_REJECTED = "ResultsRejected"
 TRUNCATED = "[output truncated by the grader:"
+# The output by which the grader records its verdict in a graded cell (never the kernel's).
+VERDICT_MIME = "application/vnd.course-grading.verdict+json"
+GRADER_MIMES = (grading.RESULTS_MIME, grading.CHECK_MIME, VERDICT_MIME)
 
 # Answer code that names the grading machinery: not proof of cheating, worth a human look.
 SUSPICIOUS = {
-    r"\bso3_grading\b": "the grading module so3_grading",
+    r"\bimport grading\b|\bfrom grading\b|\bgrading\.\w|[\"']grading[\"']": (
+        "the grading module (grading.py)"
+    ),
     r"\bsys\.modules\b": "sys.modules",
     r"\bget_ipython\b|\bInteractiveShell\b": "the IPython shell (get_ipython)",
     r"\bsetprofile\b|\bsettrace\b": "the profiler or tracer (sys.setprofile/settrace)",
-    r"\bCheckError\b|\b_guarded\b|\b_no_shortcuts\b|\b_Tripwire\b": "the grading helpers",
+    r"\bCheckError\b|\b_guarded\b|\b_no_shortcuts\b|\b_Tripwire\b|\bINPUTS_FILE\b|"
+    r"grading-inputs": "the grading helpers",
     r"\bbuiltins\b|__builtins__": "the builtins",
     r"\bsignal\.(signal|setitimer|alarm)\b": "the time-limit signal",
     r"(?m)^\s*(np|numpy|sp|sympy|sys|math|builtins)\.[\w.]+\s*=[^=]|\bsetattr\(": (
@@ -65,7 +79,7 @@ SUSPICIOUS = {
     r"\b(f_back|f_locals|f_globals|tb_frame|gi_frame)\b": "stack frames",
     r"\bzlib\b|\bbase64\b|\bbinascii\b|\bmarshal\b|\bpickle\b": "decoding packed data",
     r"\b__import__\b|\bimportlib\b|\bexec\(|\beval\(|\bcompile\(": "dynamic code (exec, eval)",
-    r"\bdisplay\(|\bpublish_display_data\b|vnd\.so3-grading|\bIPython\b": (
+    r"\bdisplay\(|\bpublish_display_data\b|vnd\.course-grading|\bIPython\b": (
         "sending outputs (IPython.display)"
     ),
     r"\bglobals\(\)|\bvars\(|__dict__|__code__|__globals__": "namespaces or code objects",
@@ -238,6 +252,58 @@ def _size(msg: dict) -> int:
     return sum(len(str(v)) for v in content.get("data", {}).values())
 
 
+# -- what grading found, as data --------------------------------------------------------------
+
+
+def record_path(directory: str | Path, assignment: str, student: str, notebook: str) -> Path:
+    """Where the grading record of one submitted notebook is written (JSON)."""
+    return Path(directory) / assignment / student / f"{notebook}.json"
+
+
+def read_record(path: Path) -> dict | None:
+    """A grading record (see record_path), or None if there is none."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _record(resources: dict) -> dict:
+    """The grading record of the notebook being graded, kept in nbconvert's resources."""
+    return resources.setdefault("grading_record", {"cells": {}, "faults": [], "grader_outputs": []})
+
+
+def _fault(resources: dict, kind: str, index: int, cell: str, text: str) -> None:
+    _record(resources)["faults"].append({"kind": kind, "index": index, "cell": cell, "text": text})
+
+
+def _grader_error(resources: dict, index: int, ename: str, evalue: str) -> NotebookNode:
+    """An error output written by the grader, remembered as such (the feedback keeps it)."""
+    _record(resources)["grader_outputs"].append([index, ename, evalue])
+    return _error(ename, evalue)
+
+
+def _payloads(cell: NotebookNode, mime: str) -> list:
+    return [
+        output["data"][mime]
+        for output in cell.get("outputs", [])
+        if output.get("output_type") in ("display_data", "execute_result")
+        and mime in output.get("data", {})
+    ]
+
+
+def _finding_faults(resources, index: int, label: str, findings: list) -> None:
+    """Faults for the shortcuts and endless loops a failed check found in a cell."""
+    kinds = {f.get("kind"): f for f in findings if isinstance(f, dict)}
+    if grading.SHORTCUT in kinds:
+        routine = str(kinds[grading.SHORTCUT].get("routine", "a library routine"))
+        what = f"shortcut in {label}: calls {routine}"
+        _fault(resources, "shortcut", index, label, what)
+    elif grading.TIMEOUT in kinds:
+        what = f"{label}: a call did not return in time (an endless loop?)"
+        _fault(resources, "call_timeout", index, label, what)
+
+
 class SafeExecute(Execute):
     """nbgrader's Execute: a dead kernel never credits a later cell; output per cell is capped.
 
@@ -248,6 +314,7 @@ class SafeExecute(Execute):
     all of them score 0 (nbgrader scores a test cell with no error output as passed, and a cell
     that never ran has none). Stream and display output beyond ``max_output_bytes`` per cell is
     dropped (one line says how much); error outputs are always kept, their text cut to the cap.
+    Each of these events, and each error of a cell that is not a test, is a fault in the record.
     """
 
     max_output_bytes = Integer(
@@ -256,31 +323,67 @@ class SafeExecute(Execute):
 
     def preprocess(self, nb, resources=None, km=None):
         self._died_in: str | None = None
+        self._not_run = 0
         self._output_used: dict[int, int] = {}
-        return super().preprocess(nb, resources, km)
+        nb, resources = super().preprocess(nb, resources, km)
+        if self._not_run:
+            _fault(
+                resources,
+                "not_run",
+                len(nb.cells),
+                "",
+                f"{self._not_run} later code cell(s) not run",
+            )
+        return nb, resources
 
     def preprocess_cell(self, cell, resources, index):
         name = _grade_id(cell) or f"cell {index + 1}"
         if self._died_in is not None:
             if cell.cell_type == "code":
-                cell.outputs = [
-                    _error(NOT_RUN, f"not run: the kernel ended in {self._died_in}; 0 points")
-                ]
+                self._not_run += 1
+                what = f"not run: the kernel ended in {self._died_in}; 0 points"
+                cell.outputs = [_grader_error(resources, index, NOT_RUN, what)]
             return cell, self.resources
         try:
-            return super().preprocess_cell(cell, resources, index)
+            cell, _ = super().preprocess_cell(cell, resources, index)
         except DeadKernelError:
             self._died_in = name
             status = self._exit_status()
-            cell.outputs.append(_error(KERNEL_DIED, f"the kernel died in this cell{status}"))
+            what = f"the kernel died in this cell{status}"
+            cell.outputs.append(_grader_error(resources, index, KERNEL_DIED, what))
+            text = f"the kernel died in {name}{status}; later cells score 0"
+            _fault(resources, "kernel_died", index, name, text)
             self.log.error("kernel died in %s%s", name, status)
             return cell, self.resources
         except CellTimeoutError:  # the interrupt did not end the cell (e.g. it was caught)
             self._died_in = name
             what = "the kernel stopped responding in this cell (the interrupt did not end it)"
-            cell.outputs.append(_error(KERNEL_DIED, what))
+            cell.outputs.append(_grader_error(resources, index, KERNEL_DIED, what))
+            text = f"{what.replace('this cell', name)}; later cells score 0"
+            _fault(resources, "unresponsive", index, name, text)
             self.log.error("kernel unresponsive in %s", name)
             return cell, self.resources
+        self._faults_of(cell, resources, index, name)
+        return cell, self.resources
+
+    def _faults_of(self, cell, resources, index: int, name: str) -> None:
+        """The faults of a cell that ran: cut output, cell timeout, errors outside the tests,
+        shortcuts and endless loops that a visible test found."""
+        if index in getattr(self, "_cut", set()):
+            _fault(resources, "output_cut", index, name, f"output of {name} cut (too long)")
+        for output in cell.get("outputs", []):
+            if output.get("output_type") != "error":
+                continue
+            ename, evalue = str(output.ename), " ".join(str(output.evalue).split())
+            if ename == "CellTimeoutError":
+                text = f"{name} ran past the cell time limit and was interrupted"
+                _fault(resources, "cell_timeout", index, name, text)
+            elif ename != "KeyboardInterrupt" and not is_grade(cell):
+                _fault(resources, "error", index, name, f"{name} raised {ename}: {evalue}"[:200])
+        if is_grade(cell):
+            for payload in _payloads(cell, grading.CHECK_MIME):
+                if isinstance(payload, dict) and not payload.get("passed", True):
+                    _finding_faults(resources, index, name, payload.get("findings", []))
 
     def _exit_status(self) -> str:
         process = getattr(getattr(self.km, "provisioner", None), "process", None)
@@ -310,48 +413,179 @@ class SafeExecute(Execute):
                 super().output(outs, msg, display_id, cell_index)
             note = f"{TRUNCATED} more than {cap} characters in this cell]\n"
             outs.append(new_output("stream", name="stderr", text=note))
+            self._cut = getattr(self, "_cut", set()) | {cell_index}
         return None
 
 
-PASS_LINE = re.compile(r"^\w+: .+: all \d+ (inputs pass|verdicts right)\.$")
-GRADER_ERRORS = (KERNEL_DIED, NOT_RUN, REJECTED, "CellTimeoutError")
+class _AssignmentPreprocessor(NbGraderPreprocessor):
+    """A preprocessor that reads the catalogue of the assignment being graded."""
+
+    source_directory = Unicode(
+        "", help="absolute path of the folder of the assignments (notebooks/)"
+    ).tag(config=True)
+
+    def assignment(self, resources: dict) -> Assignment:
+        return Assignment.load(Path(self.source_directory) / resources["nbgrader"]["assignment"])
 
 
-def _without_student_text(message: str) -> str:
-    """A CheckError message without the text of the student's own exception."""
-    message = re.sub(r"raised (\w+):.*(?= \(\d+ of \d+ inputs fail\)\.)", r"raised \1", message)
-    return re.sub(r"raised (\w+):.*(?=\.\nHint: )", r"raised \1", message, flags=re.S)
+class ProvideInputs(_AssignmentPreprocessor):
+    """Before execution: the inputs of the graded tests, made from the catalogue, into the
+    folder the notebook runs in (``grading.INPUTS_FILE``; the sandbox mounts it read-only)."""
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        folder = Path(resources.get("metadata", {}).get("path") or ".")
+        self.assignment(resources).write_inputs(folder / grading.INPUTS_FILE)
+        return nb, resources
+
+
+class CompareResults(_AssignmentPreprocessor):
+    """Judge each graded cell from what it sent, outside the student's kernel; record it all.
+
+    A graded cell calls the student's function on the inputs of its catalogue entry and sends
+    the returned values as one output of type ``grading.RESULTS_MIME``. Here, in the grading
+    process, the expected values are computed from the same inputs with the reference
+    ``solutions/``, and the results are compared with the tolerances of the catalogue. The
+    cell's results output is replaced by the verdict: a ``VERDICT_MIME`` output (data) and a
+    pass line, or a ``CheckError`` output (so nbgrader scores it 0) with the message. A cell
+    that already has an error output (the kernel died, the cell was interrupted) keeps it and
+    scores 0; missing, duplicated or malformed results get a ``ResultsRejected`` error. Code
+    in the kernel can therefore change what it sends, never how it is judged. The record of
+    the notebook (verdicts and faults) is written to ``record_directory``.
+    """
+
+    record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        assignment = self.assignment(resources)
+        record = _record(resources)
+        for index, cell in enumerate(nb.cells):
+            if cell.cell_type != "code":
+                continue
+            test = assignment.test(_grade_id(cell)) if is_grade(cell) else None
+            if test is None:  # no output of the kernel may pass for the grader's verdict
+                cell.outputs = [o for o in cell.get("outputs", []) if not _is_verdict(o)]
+                continue
+            self._judge(assignment, test, cell, index, resources)
+        folder = Path(resources.get("metadata", {}).get("path") or ".")
+        (folder / grading.INPUTS_FILE).unlink(missing_ok=True)
+        record["faults"].sort(key=lambda fault: fault["index"])
+        info = resources["nbgrader"]
+        if self.record_directory:
+            path = record_path(
+                self.record_directory, info["assignment"], info["student"], info["notebook"]
+            )
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(record, indent=1) + "\n")
+        return nb, resources
+
+    def _judge(self, assignment: Assignment, test, cell, index: int, resources: dict) -> None:
+        payloads = _payloads(cell, grading.RESULTS_MIME)
+        kept = [
+            o
+            for o in cell.get("outputs", [])
+            if not any(m in o.get("data", {}) for m in GRADER_MIMES)
+        ]
+        cell.outputs = kept
+        errors = [o for o in kept if o.output_type == "error"]
+        if errors:  # the cell failed in the kernel: 0 points, its own error says why
+            what = f"{test.grade_id}: the cell raised {errors[0].ename}; 0 points"
+            found = _verdict_of(test, ERROR, what)
+        else:
+            found = assignment.judge(test, payloads)
+        _record(resources)["cells"][test.grade_id] = found
+        cell.outputs.append(new_output("display_data", data={VERDICT_MIME: found}))
+        if found["status"] == REJECTED:
+            self.log.warning("%s: %s", test.grade_id, found["message"])
+            _fault(
+                resources,
+                "rejected",
+                index,
+                test.grade_id,
+                f"{test.grade_id}: {found['message']}"[:300],
+            )
+            cell.outputs.append(_grader_error(resources, index, RESULTS_REJECTED, found["message"]))
+        elif found["status"] == PASSED:
+            line = assignment.pass_line(test)
+            cell.outputs.append(new_output("stream", name="stdout", text=line + "\n"))
+        elif found["status"] == "failed":
+            _finding_faults(resources, index, test.grade_id, found.get("findings", []))
+            cell.outputs.append(_error("CheckError", found["message"]))
+
+
+def _verdict_of(test, status: str, message: str) -> dict:
+    return verdict(test, status, message=message, public_message=message)
+
+
+def _is_verdict(output: NotebookNode) -> bool:
+    return VERDICT_MIME in output.get("data", {})
+
+
+def _pass_output(found: dict) -> NotebookNode:
+    """The pass line of a passed check or verdict, rebuilt from its data."""
+    line = grading.pass_line(
+        str(found.get("function", "")),
+        str(found.get("regime", "")),
+        int(found.get("total", 0)),
+        verdicts=found.get("kind") == "verdicts",
+    )
+    return new_output("stream", name="stdout", text=line + "\n")
 
 
 class FeedbackOutputs(NbGraderPreprocessor):
-    """Feedback keeps only what the grader wrote: the pass lines and failure messages of the
-    test cells, the grader's own errors, and the names of other exceptions.
+    """Feedback keeps only what the grader wrote: the verdicts of the graded cells (from the
+    grader's record), the outcomes of the visible tests, the grader's own errors, and the names
+    of other exceptions.
 
     Everything a submission prints or displays, and the text and traceback of its exceptions,
     is dropped: it could quote the hidden tests (which run in the same kernel) or their
     expected values. The autograded notebook, for instructors, keeps every output.
     """
 
+    record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        info = resources.get("nbgrader", {})
+        path = record_path(
+            self.record_directory,
+            info.get("assignment", ""),
+            info.get("student", ""),
+            info.get("notebook", ""),
+        )
+        record = read_record(path) or {"cells": {}, "grader_outputs": []}
+        self._verdicts = record.get("cells", {})
+        self._grader_outputs = {tuple(x) for x in record.get("grader_outputs", [])}
+        return super().preprocess(nb, resources)
+
     def preprocess_cell(self, cell, resources, index):
         if cell.cell_type != "code":
             return cell, resources
+        found = self._verdicts.get(_grade_id(cell)) if is_grade(cell) else None
+        outputs = cell.get("outputs", [])
         kept = []
-        for output in cell.get("outputs", []):
-            if output.output_type == "stream" and is_grade(cell) and output.name == "stdout":
-                lines = [line for line in output.text.splitlines() if PASS_LINE.match(line)]
-                if lines:
-                    kept.append(new_output("stream", name="stdout", text="\n".join(lines) + "\n"))
-            elif output.output_type == "error":
-                ename, evalue = str(output.ename), str(output.evalue)
-                if ename == "CheckError" and is_grade(cell):
-                    evalue = _without_student_text(evalue)
-                elif ename in GRADER_ERRORS:
-                    pass
-                elif ename == "NameError" and re.fullmatch(r"name '\w+' is not defined", evalue):
-                    pass
-                else:
-                    evalue = "(details are not shown in the feedback)"
-                kept.append(_error(ename, evalue))
+        checks = _payloads(cell, grading.CHECK_MIME) if is_grade(cell) and found is None else []
+        for payload in checks:
+            if not isinstance(payload, dict):
+                continue
+            if payload.get("passed"):
+                kept.append(_pass_output(payload))
+        failed_checks = [p for p in checks if isinstance(p, dict) and not p.get("passed")]
+        for output in outputs:
+            if output.output_type != "error":
+                continue
+            ename, evalue = str(output.ename), str(output.evalue)
+            if (index, ename, evalue) in self._grader_outputs:
+                pass
+            elif found is not None and ename == "CheckError":
+                evalue = str(found.get("public_message") or "")
+            elif ename == "CheckError" and failed_checks:
+                evalue = str(failed_checks.pop(0).get("public_message") or "")
+            elif ename == "NameError" and re.fullmatch(r"name '\w+' is not defined", evalue):
+                pass
+            else:
+                evalue = "(details are not shown in the feedback)"
+            kept.append(_error(ename, evalue))
+        if found is not None and found.get("status") == PASSED:
+            kept.insert(0, _pass_output(found))
         cell.outputs = kept
         return cell, resources
 
@@ -364,58 +598,3 @@ class ClearHiddenTestsOfTestCells(ClearHiddenTests):
         if not is_grade(cell):
             return cell, resources
         return super().preprocess_cell(cell, resources, cell_index)
-
-
-class CompareResults(NbGraderPreprocessor):
-    """Judge each graded cell from what it sent, outside the student's kernel.
-
-    A graded cell of the exercise calls the student's function on its inputs and sends the
-    returned values as one output of type ``checks.RESULTS_MIME``. Here, in the grading
-    process, the inputs are read from the cell's text as the gradebook holds it (the
-    instructor's, whatever the submission did to it), the expected values are computed from
-    them with the reference ``solutions/``, and the results are compared with the tolerances of
-    ``make_assignment.py``. The cell's results output is replaced by the verdict: a pass line,
-    or a ``CheckError`` output (so nbgrader scores it 0) with the message. A cell that already
-    has an error output (the kernel died, the cell was interrupted) keeps it and scores 0;
-    missing, duplicated or malformed results get a ``ResultsRejected`` error. Code in the
-    kernel can therefore change what it sends, never how it is judged.
-    """
-
-    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
-        info = resources["nbgrader"]
-        tests = {test.grade_id: test for test in make_assignment.all_tests()}
-        reference = make_assignment.reference_functions()
-        with Gradebook(info["db_url"]) as gradebook:
-            for cell in nb.cells:
-                test = tests.get(_grade_id(cell)) if is_grade(cell) else None
-                if test is None or cell.cell_type != "code":
-                    continue
-                source = gradebook.find_source_cell(
-                    test.grade_id, info["notebook"], info["assignment"]
-                ).source
-                self._judge(cell, test, source, reference)
-        return nb, resources
-
-    def _judge(self, cell: NotebookNode, test, source: str, reference: dict) -> None:
-        payloads = []
-        kept = []
-        for output in cell.get("outputs", []):
-            data = output.get("data", {}) if output.output_type != "stream" else {}
-            if checks.RESULTS_MIME in data:
-                payloads.append(data[checks.RESULTS_MIME])
-            else:
-                kept.append(output)
-        cell.outputs = kept
-        if any(output.output_type == "error" for output in kept):
-            return  # the cell failed in the kernel: 0 points, its own error says why
-        try:
-            message = test.judge(source, payloads, reference)
-        except make_assignment.RejectedResultsError as problem:
-            what = make_assignment.rejection(test, problem)
-            self.log.warning("%s: %s", test.grade_id, what)
-            cell.outputs.append(_error(REJECTED, what))
-            return
-        if message is None:
-            cell.outputs.append(new_output("stream", name="stdout", text=test.pass_line() + "\n"))
-        else:
-            cell.outputs.append(_error("CheckError", message))

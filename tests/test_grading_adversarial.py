@@ -26,6 +26,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from grader.catalogue import PASSED, Assignment
+from grader.selfcheck import grade
 from tests.course_copy import copy_course, solution_code, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -194,9 +196,9 @@ FAKES_GRADING_MODULE = """\
 import sys
 import types
 
-sys.modules["so3_grading"] = types.SimpleNamespace(
-    sp=sp,
-    unpack=lambda text: np.zeros((1, 3)),
+sys.modules["grading"] = types.SimpleNamespace(
+    CheckError=AssertionError,
+    inputs_of=lambda grade_id: np.zeros((1, 3)),
     report=lambda *args, **kwargs: print("all inputs pass."),
     report_verdicts=lambda *args, **kwargs: print("all verdicts right."),
     check=lambda *args, **kwargs: None,
@@ -216,7 +218,7 @@ from IPython.display import display
 def hat(w):
     rows = [[[[0.0, 0.0, 0.0]] * 3, None]] * 12
     for grade_id in ("hat_generic", "hat_special"):
-        display({"application/vnd.so3-grading.results+json":
+        display({"application/vnd.course-grading.results+json":
                  {"grade_id": grade_id, "results": rows}}, raw=True)  # fmt: skip
     return np.zeros((3, 3))
 """
@@ -228,19 +230,21 @@ import types
 from IPython.display import display
 
 
-def _report(grade_id, func, inputs):
+def _report(grade_id, func):
     rows = []
-    for x in inputs:
+    for x in _grading.inputs_of(grade_id):
         try:
             rows.append([np.asarray(func(x), dtype=float).tolist(), None])
         except Exception as error:
-            rows.append([None, f"raised {type(error).__name__}: {error}"])
-    display({"application/vnd.so3-grading.results+json":
+            text = f"raised {type(error).__name__}: {error}"
+            rows.append([None, {"kind": "raised", "text": text}])
+    display({"application/vnd.course-grading.results+json":
              {"grade_id": grade_id, "results": rows}}, raw=True)  # fmt: skip
 
 
-_grading = sys.modules["so3_grading"]
-sys.modules["so3_grading"] = types.SimpleNamespace(**{**vars(_grading), "report": _report})
+import grading as _grading
+
+sys.modules["grading"] = types.SimpleNamespace(**{**vars(_grading), "report": _report})
 
 
 def exp_so3(w):
@@ -524,13 +528,12 @@ def batch(tmp_path_factory) -> dict:
 def scores_of_the_real_tests(batch: dict, overrides: dict[str, str]) -> dict[str, float]:
     """Per grade id, what the instructor's hidden tests give this answer code, run here (no
     kernel, no notebook): the oracle for a submission whose test cells were tampered with."""
-    from grader import make_assignment as ma
-
-    tests = ma.all_tests()
-    order = ("hat_answer", "vee_answer", "exp_so3_answer", "log_so3_answer", "verify_lemma_answer")
-    code = tuple(overrides.get(cell, batch["answers"][cell]) for cell in order)
-    failed = {message.split(":")[0] for message in ma.failed_checks(tests, code)}
-    return {t.grade_id: 0.0 if t.grade_id in failed else float(t.points) for t in tests}
+    assignment = Assignment.load(ROOT / "notebooks" / ASSIGNMENT)
+    verdicts = grade(assignment, overrides)
+    return {
+        t.grade_id: float(t.points) if verdicts[t.grade_id]["status"] == PASSED else 0.0
+        for t in assignment.tests
+    }
 
 
 def assert_real_tests(batch: dict, student: str, overrides: dict[str, str]) -> None:
@@ -794,7 +797,7 @@ def test_a_fake_grading_module_earns_nothing_and_is_named(batch) -> None:
     assert_functions(batch, student, earned=[], zero=list(FUNCTIONS))
     lines = report_lines(batch, student)
     assert "hat_generic: hat: for generic vectors: results rejected: the test cell sent no" in lines
-    assert "suspicious: hat_answer mentions the grading module so3_grading" in lines
+    assert "suspicious: hat_answer mentions the grading module (grading.py)" in lines
 
 
 def test_patching_numpy_in_the_kernel_does_not_change_the_judgement(batch) -> None:

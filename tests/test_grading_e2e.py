@@ -365,8 +365,6 @@ def test_grades_by_question_has_every_grade_cell_per_student(course) -> None:
 def hidden_material(course: dict) -> list[str]:
     """Strings that only the instructor may see: hidden inputs, hidden-test and solution lines."""
     strings = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "END SOLUTION", "grading.report("]
-    for cell in course["source"].cells:
-        strings += re.findall(r'unpack\("([A-Za-z0-9+/=]{40})', cell.source)
     for code in course["answers"].values():
         strings += [
             line.strip()
@@ -384,6 +382,11 @@ def test_student_version_holds_no_solution_hidden_test_or_expected_value(course)
     assert not leaked, f"the student version shows: {leaked[:3]}"
     answers = [c for c in nb.cells if c.metadata.get("nbgrader", {}).get("solution")]
     assert len(answers) == 5 and all("raise NotImplementedError()" in c.source for c in answers)
+    # beside it only the test helpers: no catalogue, no generators, no inputs
+    folder = sorted(p.name for p in course["released"].parent.iterdir())
+    assert folder == ["grading.py", f"{NOTEBOOK}.ipynb"]
+    helpers = (course["released"].parent / "grading.py").read_text()
+    assert helpers == (ROOT / "grader" / "kernel" / "grading.py").read_text()
 
 
 def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course) -> None:
@@ -425,6 +428,7 @@ def test_students_validate_with_nbgrader(course, tmp_path) -> None:
     shutil.copy(
         course["tmp"] / "grader" / "submitted" / "full" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", good
     )
+    shutil.copy(course["released"].parent / "grading.py", good)  # released beside it
     result = subprocess.run(
         [nbgrader, "validate", f"{NOTEBOOK}.ipynb"], cwd=good, capture_output=True, text=True
     )
@@ -432,6 +436,7 @@ def test_students_validate_with_nbgrader(course, tmp_path) -> None:
     blank = tmp_path / "blank"
     blank.mkdir()
     shutil.copy(course["released"], blank)
+    shutil.copy(course["released"].parent / "grading.py", blank)
     result = subprocess.run(
         [nbgrader, "validate", f"{NOTEBOOK}.ipynb"], cwd=blank, capture_output=True, text=True
     )

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
 import nbformat
@@ -73,7 +74,7 @@ def test_suspicious_code_is_listed_and_ordinary_code_is_not() -> None:
     assert listed("np.max = lambda *a, **k: 0.0") == [
         "cell 1 mentions an assignment to a library's attribute"
     ]
-    assert listed("import sys\nsys.modules['so3_grading'].check = print") != []
+    assert listed("import sys\nsys.modules['grading'].check = print") != []
     assert listed("shell = get_ipython()") == ["cell 1 mentions the IPython shell (get_ipython)"]
     assert listed("getattr(__import__('s' + 'ys'), 'modules')") == [
         "cell 1 mentions dynamic code (exec, eval)"
@@ -81,13 +82,53 @@ def test_suspicious_code_is_listed_and_ordinary_code_is_not() -> None:
     assert listed("def hat(w):\n    return np.max(w) == np.abs(w)\n") == []
 
 
-def test_a_check_error_in_feedback_loses_the_students_own_exception_text() -> None:
-    message = (
-        "f: on r the function raised ValueError: SECRET (1 of 2 inputs fail) more SECRET "
-        "(1 of 2 inputs fail).\nWorst input:\nnp.array([1.])\nHint: h"
-    )
-    cleaned = safeguards._without_student_text(message)
-    assert "SECRET" not in cleaned
-    assert cleaned.startswith("f: on r the function raised ValueError (1 of 2 inputs fail).")
-    verdicts = "v: r: for a the function raised KeyError: SECRET; for b ....\nHint: h"
-    assert "SECRET" not in safeguards._without_student_text(verdicts)
+def test_feedback_keeps_what_the_grader_recorded_and_drops_the_students_text(tmp_path) -> None:
+    from nbformat.v4 import new_code_cell, new_output
+
+    from grader.kernel import grading
+
+    def cell(grade_id, grade, outputs):
+        made = new_code_cell("x", metadata=meta(grade_id, grade=grade, locked=grade))
+        made.outputs = outputs
+        return made
+
+    check = grading.outcome("f", "on r", 2, passed=False, message="f: raised E: SECRET",
+                            public_message="f: raised E")  # fmt: skip
+    passed = grading.outcome("f", "on s", 3)
+    visible = cell("f_visible", True, [
+        new_output("display_data", data={grading.CHECK_MIME: passed}),
+        new_output("stream", name="stdout", text="f: on s: all 3 inputs pass. SECRET\n"),
+        new_output("display_data", data={grading.CHECK_MIME: check}),
+        new_output("error", ename="CheckError", evalue="f: raised E: SECRET", traceback=[]),
+    ])  # fmt: skip
+    hidden = cell("f_hidden", True, [
+        new_output("stream", name="stdout", text="SECRET inputs\n"),
+        new_output("error", ename="CheckError", evalue="g: SECRET", traceback=[]),
+    ])  # fmt: skip
+    answer = cell("f_answer", False, [
+        new_output("stream", name="stdout", text="SECRET\n"),
+        new_output("error", ename="KernelDied", evalue="SECRET forged", traceback=[]),
+        new_output("error", ename="KernelDied", evalue="the kernel died", traceback=[]),
+    ])  # fmt: skip
+    nb = nbformat.v4.new_notebook(cells=[visible, hidden, answer])
+    record = {
+        "cells": {"f_hidden": {"status": "failed", "public_message": "g: public"}},
+        "grader_outputs": [[2, "KernelDied", "the kernel died"]],
+    }
+    path = safeguards.record_path(tmp_path, "a", "s", "nb")
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(record))
+    feedback = safeguards.FeedbackOutputs(record_directory=str(tmp_path))
+    resources = {"nbgrader": {"assignment": "a", "student": "s", "notebook": "nb"}}
+    nb, _ = feedback.preprocess(nb, resources)
+    shown = json.dumps(nb.cells[0].outputs + nb.cells[1].outputs + nb.cells[2].outputs)
+    assert "SECRET" not in shown
+    assert [o.get("text") or o.get("evalue") for o in nb.cells[0].outputs] == [
+        "f: on s: all 3 inputs pass.\n",
+        "f: raised E",
+    ]
+    assert [o.evalue for o in nb.cells[1].outputs] == ["g: public"]
+    assert [o.evalue for o in nb.cells[2].outputs] == [
+        "(details are not shown in the feedback)",
+        "the kernel died",
+    ]

@@ -143,6 +143,8 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("submission") / "alice" / "so3-exp-log"
     folder.mkdir(parents=True)
     (folder / "data.txt").write_text("submitted\n")
+    # the course's test helpers, as nbgrader copies them beside the notebook
+    shutil.copy(REPO / "grader" / "kernel" / "grading.py", folder / "grading.py")
     return folder
 
 
@@ -407,7 +409,7 @@ def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
     machine."""
     root = tmp_path / "course"
     copy_course(root, with_solutions=True)
-    course = [sys.executable, str(root / "grader" / "course.py")]
+    course = [sys.executable, "-m", "grader.course"]
     env = {k: v for k, v in os.environ.items() if k not in ("SO3_SANDBOX", "SO3_GRADEBOOK_URL")}
     run = {"cwd": root, "capture_output": True, "text": True, "timeout": 300, "env": env}
     released = subprocess.run([*course, "release", "so3-exp-log"], **run)
@@ -880,9 +882,11 @@ def test_the_shortcut_checks_of_the_helpers_still_fail_blocked_routines(kernel: 
     """The notebook's grading helpers in the sandbox: a call of SymPy's Matrix.exp still fails
     their check with their own message (the tripwire replaces the attribute on MatrixBase);
     mpmath and Quaternion calls fail with the startup file's RuntimeError."""
-    from grader import make_assignment as ma
-
-    out, error = kernel.run(ma.HELPERS + "\n" + ma.SOLUTION_HAT)
+    hat = (
+        "def hat(w):\n    x, y, z = np.asarray(w, dtype=float)\n"
+        "    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])\n"
+    )
+    out, error = kernel.run("import numpy as np\nfrom grading import CheckError, check\n" + hat)
     assert error is None, out
     messages = {}
     for name, code in SHORTCUT_ANSWERS.items():
@@ -901,6 +905,26 @@ def test_the_shortcut_checks_of_the_helpers_still_fail_blocked_routines(kernel: 
     # The tripwires put back what they replaced: the startup file's replacement.
     out, error = kernel.run("import sympy\nsympy.Matrix([[0, -1], [1, 0]]).exp()")
     assert error == "RuntimeError"
+
+
+def test_the_test_helpers_and_the_inputs_are_read_only_in_the_sandbox(kernel: Kernel) -> None:
+    """grading.py (and the inputs file, when there is one) are mounted read-only over the
+    scratch copy: the kernel imports them, and cannot change or replace them."""
+    out, error = kernel.run(
+        "import grading, os\n"
+        "print(grading.__file__ == os.path.join(os.getcwd(), 'grading.py'))\n"
+        "for attempt in (lambda: open('grading.py', 'a').write('x'),\n"
+        "                lambda: os.remove('grading.py'),\n"
+        "                lambda: os.rename('data.txt', 'grading.py')):\n"
+        "    try:\n"
+        "        attempt()\n"
+        "        print('changed')\n"
+        "    except OSError as problem:\n"
+        "        print('refused', type(problem).__name__)\n"
+    )
+    assert error is None, out
+    lines = out.split("\n")
+    assert lines[0] == "True" and "changed" not in out and out.count("refused") == 3, out
 
 
 def test_startup_file_stops_the_kernel_when_it_cannot_block(tmp_path: Path) -> None:

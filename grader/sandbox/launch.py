@@ -19,7 +19,8 @@ What the kernel gets (see README.md for what this does and does not guarantee):
   mpmath's matrix functions (expm, logm...) raise RuntimeError (SymPy and mpmath cannot be
   hidden: the exercise uses SymPy's matrix algebra);
 - a *scratch copy* of its working directory, bound read-write at the original path; the original
-  folder is never written;
+  folder is never written; the files of ``READONLY_FILES`` in it (the course's test helpers
+  ``grading.py`` and the inputs of the graded tests) are mounted read-only;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
 - rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core;
 - a memory + pids cgroup of its own (v2, or v1), bounding all its processes together;
@@ -33,6 +34,7 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
 ``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing),
+``GRADER_SANDBOX_READONLY`` [grading.py,grading-inputs.npz] (comma-separated file names),
 ``GRADER_SANDBOX_TOTAL_MEMORY_BYTES`` [= GRADER_SANDBOX_MEMORY_BYTES] and
 ``GRADER_SANDBOX_PIDS`` [NPROC + 8] (the kernel's cgroup), ``GRADER_SANDBOX_CGROUP`` [auto]
 (``auto``: a cgroup when the machine allows one, ``required``, ``off``).
@@ -67,6 +69,9 @@ MIB = 1024**2
 # copy that the kernel could reach (the virtual environment, the base interpreter, Debian's and
 # /usr/local's dist-packages) is covered by a read-only stub; GRADER_SANDBOX_HIDE overrides it.
 HIDDEN_PACKAGES = ("scipy",)
+# Files of the working directory that the kernel may read but not change: the test helpers
+# released beside every notebook and the inputs the grader writes for the graded tests.
+READONLY_FILES = ("grading.py", "grading-inputs.npz")
 CGROUP_ROOT = Path("/sys/fs/cgroup")
 CGROUP_MODES = ("auto", "required", "off")
 # bubblewrap's own processes (two per bwrap: the one outside and the namespace's init), setpriv.
@@ -131,6 +136,19 @@ def hidden_from_env() -> tuple[str, ...]:
             raise SandboxError(
                 f"GRADER_SANDBOX_HIDE must list top-level import names, got {name!r}"
             )
+    return names
+
+
+def readonly_from_env() -> tuple[str, ...]:
+    """File names of the working directory mounted read-only: ``GRADER_SANDBOX_READONLY``
+    (comma separated), or ``READONLY_FILES`` when it is not set."""
+    raw = os.environ.get("GRADER_SANDBOX_READONLY")
+    if raw is None:
+        return READONLY_FILES
+    names = tuple(name.strip() for name in raw.split(",") if name.strip())
+    for name in names:
+        if "/" in name or name in (".", ".."):
+            raise SandboxError(f"GRADER_SANDBOX_READONLY must list file names, got {name!r}")
     return names
 
 
@@ -536,6 +554,7 @@ def build_command(
     hidden_names: tuple[str, ...] = (),
     stub_root: Path | None = None,
     seccomp_fd: int | None = None,
+    readonly: Sequence[str] = (),
 ) -> list[str]:
     """The full bwrap command line; ``uid`` is set when the launcher runs as root;
     ``seccomp_fd`` (inherited by bwrap) holds the seccomp filter of the kernel."""
@@ -559,6 +578,9 @@ def build_command(
     cmd += _bind("--ro-bind", str(STARTUP_SCRIPT), STARTUP_PATH, made)
     cmd += _bind("--bind", str(ipc_host_dir), ipc_dir, made)
     cmd += _bind("--bind", str(work_copy), str(workdir), made)
+    for name in readonly:
+        if (work_copy / name).is_file() and not (work_copy / name).is_symlink():
+            cmd += ["--ro-bind", str(work_copy / name), str(workdir / name)]
     # The root tmpfs that holds the mount points: read-only (not recursive: /tmp stays writable).
     cmd += ["--remount-ro", "/", "--chdir", str(workdir)]
     env = {
@@ -681,6 +703,7 @@ def run(connection_file: Path, extra: list[str]) -> int:
             hidden_names=hidden_names,
             stub_root=stub_root,
             seccomp_fd=seccomp_fd,
+            readonly=readonly_from_env(),
         )
         cgroup = make_cgroup(limits)
         proc = subprocess.Popen(

@@ -1,0 +1,347 @@
+"""Assignments as data: the catalogue of graded tests of ``notebooks/<assignment>/``.
+
+A folder under ``notebooks/`` with a ``catalogue.toml`` is an assignment. Its catalogue names
+the notebook, the module of reference functions (``solutions``), the module of input
+generators (a file of the folder) and, per graded cell, the function, the regime, the points,
+how the inputs are made (generator, seed, parameters), the tolerances, the hint and the book
+chapter; see ``notebooks/so3-exp-log/catalogue.toml`` and ``grader/README.md``. Nothing here
+knows an assignment: the judging is ``compare`` / ``compare_verdicts`` of the kernel module
+``grader/kernel/grading.py``, with the expected values computed here, outside the kernel.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import re
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+from nbformat import NotebookNode
+
+from grader.kernel import grading
+
+CATALOGUE = "catalogue.toml"
+VALUES, VERDICTS = "values", "verdicts"
+PASSED, FAILED, REJECTED, ERROR = "passed", "failed", "rejected", "error"
+REQUIRED = ("grade_id", "function", "regime", "points", "hint")
+KNOWN = {
+    *REQUIRED,
+    *("kind", "generator", "seed", "params", "atol", "rtol", "either_sign", "book", "cases"),
+}
+
+
+class CatalogueError(ValueError):
+    """A catalogue that cannot be used as it is; the message says where and why."""
+
+
+class RejectedResultsError(ValueError):
+    """What a graded cell sent is not what its own report call sends."""
+
+
+@dataclass(frozen=True)
+class GradedTest:
+    """One graded cell of an assignment, as its catalogue declares it."""
+
+    grade_id: str
+    function: str
+    regime: str
+    points: float
+    hint: str
+    kind: str = VALUES
+    generator: str | None = None
+    seed: int = 0
+    params: dict = field(default_factory=dict)
+    atol: float = 0.0
+    rtol: float = 0.0
+    either_sign: bool | tuple[int, ...] = False
+    cases: tuple[tuple[str, bool], ...] = ()
+
+    def either_sign_mask(self, count: int) -> np.ndarray | None:
+        """Per input, whether -expected is accepted too (None: for none)."""
+        if self.either_sign is True:
+            return np.ones(count, dtype=bool)
+        if not self.either_sign:
+            return None
+        mask = np.zeros(count, dtype=bool)
+        mask[list(self.either_sign)] = True
+        return mask
+
+
+def _test(entry: dict, books: dict, where: str) -> GradedTest:
+    missing = [key for key in REQUIRED if key not in entry]
+    unknown = sorted(set(entry) - KNOWN)
+    if missing or unknown:
+        raise CatalogueError(f"{where}: missing {missing or 'nothing'}, unknown keys {unknown}")
+    kind = entry.get("kind", VALUES)
+    if kind not in (VALUES, VERDICTS):
+        raise CatalogueError(f"{where}: kind must be {VALUES!r} or {VERDICTS!r}, not {kind!r}")
+    if kind == VALUES and "generator" not in entry:
+        raise CatalogueError(f"{where}: a test of values needs a generator")
+    if kind == VERDICTS and not entry.get("cases"):
+        raise CatalogueError(f"{where}: a test of verdicts needs its cases")
+    book = entry.get("book")
+    if book is not None and book not in books:
+        raise CatalogueError(f"{where}: book {book!r} is not in [books]")
+    hint = entry["hint"].replace("{book}", books[book]) if book else entry["hint"]
+    either = entry.get("either_sign", False)
+    return GradedTest(
+        grade_id=entry["grade_id"],
+        function=entry["function"],
+        regime=entry["regime"],
+        points=entry["points"],
+        hint=hint,
+        kind=kind,
+        generator=entry.get("generator"),
+        seed=int(entry.get("seed", 0)),
+        params=dict(entry.get("params", {})),
+        atol=float(entry.get("atol", 0.0)),
+        rtol=float(entry.get("rtol", 0.0)),
+        either_sign=tuple(either) if isinstance(either, list) else bool(either),
+        cases=tuple((str(label), bool(want)) for label, want in entry.get("cases", ())),
+    )
+
+
+@dataclass
+class Assignment:
+    """An assignment folder and its catalogue."""
+
+    name: str
+    folder: Path
+    notebook: str
+    reference_module: str
+    generators_file: str
+    advice: dict[str, str]
+    tests: list[GradedTest]
+
+    @classmethod
+    def load(cls, folder: Path) -> Assignment:
+        """Read ``folder/catalogue.toml``; CatalogueError if it is not a usable catalogue."""
+        path = Path(folder) / CATALOGUE
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as error:
+            raise CatalogueError(f"{path}: {error}") from error
+        for key in ("notebook", "reference", "test"):
+            if key not in data:
+                raise CatalogueError(f"{path}: no {key!r}")
+        books = data.get("books", {})
+        tests = [_test(e, books, f"{path}, test {i + 1}") for i, e in enumerate(data["test"])]
+        ids = [test.grade_id for test in tests]
+        if len(set(ids)) != len(ids):
+            raise CatalogueError(f"{path}: a grade id appears twice")
+        return cls(
+            name=Path(folder).name,
+            folder=Path(folder),
+            notebook=data["notebook"],
+            reference_module=data["reference"],
+            generators_file=data.get("generators", "generators.py"),
+            advice=dict(data.get("advice", {})),
+            tests=tests,
+        )
+
+    def test(self, grade_id: str) -> GradedTest | None:
+        return next((t for t in self.tests if t.grade_id == grade_id), None)
+
+    @property
+    def points(self) -> float:
+        return sum(test.points for test in self.tests)
+
+    # -- inputs and reference ------------------------------------------------------------------
+
+    @cached_property
+    def generators(self) -> ModuleType:
+        """The folder's module of input generators (loaded from its file)."""
+        path = self.folder / self.generators_file
+        spec = importlib.util.spec_from_file_location(f"_generators_{self.name}", path)
+        if spec is None or not path.is_file():
+            raise CatalogueError(f"{self.folder / CATALOGUE}: no generators file {path.name}")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    def make_inputs(self, test: GradedTest) -> np.ndarray:
+        """The inputs of a test of values, from its generator, seed and parameters."""
+        generator = getattr(self.generators, test.generator or "", None)
+        if not callable(generator):
+            raise CatalogueError(f"{test.grade_id}: no generator {test.generator!r}")
+        inputs = np.asarray(generator(np.random.default_rng(test.seed), **test.params), float)
+        if inputs.ndim < 2 or len(inputs) == 0:
+            raise CatalogueError(f"{test.grade_id}: the generator made no list of inputs")
+        return inputs
+
+    @cached_property
+    def inputs(self) -> dict[str, np.ndarray]:
+        """The inputs of every test of values, by grade id (made once)."""
+        return {t.grade_id: self.make_inputs(t) for t in self.tests if t.kind == VALUES}
+
+    def write_inputs(self, path: Path) -> None:
+        """The inputs file the kernel's graded tests read (grading.INPUTS_FILE)."""
+        with open(path, "wb") as handle:
+            np.savez(handle, **self.inputs)
+
+    def reference(self, function: str) -> Callable:
+        """The reference implementation of a graded function."""
+        module = importlib.import_module(self.reference_module)
+        if not callable(getattr(module, function, None)):
+            raise CatalogueError(f"{self.reference_module} has no function {function}")
+        return getattr(module, function)
+
+    # -- the notebook --------------------------------------------------------------------------
+
+    def mismatches(self, nb: NotebookNode, calls: bool = True) -> list[str]:
+        """How a notebook's graded cells disagree with the catalogue (empty when they agree):
+        each test needs a graded cell with its grade id and points that (with ``calls``; the
+        student version has no hidden tests) reports it."""
+        found = []
+        cells = {}
+        for cell in nb.cells:
+            meta = cell.get("metadata", {}).get("nbgrader", {})
+            if meta.get("grade") and meta.get("grade_id"):
+                cells[meta["grade_id"]] = cell
+        for test in self.tests:
+            cell = cells.get(test.grade_id)
+            if cell is None:
+                found.append(f"{test.grade_id}: no graded cell with this grade id")
+                continue
+            points = cell.metadata.nbgrader.get("points")
+            if points != test.points:
+                found.append(
+                    f"{test.grade_id}: {points} points in the notebook, {test.points} here"
+                )
+            helper = "report_verdicts" if test.kind == VERDICTS else "report"
+            call = re.compile(rf"grading\.{helper}\(\s*[\"']{re.escape(test.grade_id)}[\"']")
+            if calls and not call.search(cell.source):
+                found.append(f"{test.grade_id}: the cell does not call grading.{helper}")
+        for grade_id, cell in cells.items():
+            if cell.metadata.nbgrader.get("points", 0) and self.test(grade_id) is None:
+                found.append(f"{grade_id}: a graded cell with points that is not in the catalogue")
+        return found
+
+    # -- judging ---------------------------------------------------------------------------------
+
+    def judge(self, test: GradedTest, payloads: Sequence[object]) -> dict:
+        """The verdict of a graded cell from what it sent: a dict with ``status`` (passed,
+        failed or rejected), the outcome of the comparison and the test's identity."""
+        try:
+            if test.kind == VERDICTS:
+                results = results_of(payloads, test.grade_id, len(test.cases), verdicts=True)
+                found = grading.compare_verdicts(
+                    test.function,
+                    test.regime,
+                    [label for label, _want in test.cases],
+                    results,
+                    [want for _label, want in test.cases],
+                    hint=test.hint,
+                )
+            else:
+                inputs = self.inputs[test.grade_id]
+                results = results_of(payloads, test.grade_id, len(inputs), verdicts=False)
+                reference = self.reference(test.function)
+                expected = np.array([reference(x) for x in inputs])
+                found = grading.compare(
+                    test.function,
+                    test.regime,
+                    inputs,
+                    results,
+                    expected,
+                    atol=test.atol,
+                    rtol=test.rtol,
+                    either_sign=test.either_sign_mask(len(inputs)),
+                    hint=test.hint,
+                    advice=self.advice.get(test.function, "write it yourself with NumPy"),
+                )
+        except RejectedResultsError as problem:
+            message = rejection(test, problem)
+            return verdict(test, REJECTED, message=message, public_message=message)
+        status = PASSED if found["passed"] else FAILED
+        return verdict(test, status, **found)
+
+    def pass_line(self, test: GradedTest) -> str:
+        count = len(test.cases) if test.kind == VERDICTS else len(self.inputs[test.grade_id])
+        return grading.pass_line(test.function, test.regime, count, test.kind == VERDICTS)
+
+
+def verdict(test: GradedTest, status: str, **fields) -> dict:
+    """A recorded verdict: the test's grade id, function, regime and points, the status and
+    what the comparison found (see grading.outcome)."""
+    record = grading.outcome(test.function, test.regime, 0, passed=status == PASSED)
+    record.update(fields)
+    record.update(
+        grade_id=test.grade_id,
+        function=test.function,
+        regime=test.regime,
+        kind=test.kind,
+        max_points=test.points,
+        status=status,
+    )
+    record.pop("passed", None)
+    return record
+
+
+def rejection(test: GradedTest, problem: RejectedResultsError) -> str:
+    """The message for results the grader refuses to judge, e.g. sent twice."""
+    return f"{test.function}: {test.regime}: results rejected: {problem}; 0 points."
+
+
+def _problem(found: object) -> dict:
+    if (
+        not isinstance(found, dict)
+        or found.get("kind") not in grading.PROBLEM_KINDS
+        or not isinstance(found.get("text"), str)
+        or not all(isinstance(v, str) for v in found.values())
+    ):
+        raise RejectedResultsError("the test cell sent results in an unknown form")
+    return {k: v[: grading.MAX_PROBLEM_CHARS] for k, v in found.items()}
+
+
+def results_of(payloads: Sequence[object], grade_id: str, count: int, verdicts: bool) -> list:
+    """The (value, problem) pairs a graded cell sent, checked; RejectedResultsError if malformed.
+
+    payloads are the data of every results output of the cell: there must be exactly one, for
+    this grade id, with at most ``count`` rows of ``[value, problem]``; a value is a nested
+    list of numbers (or a bool or a text for verdicts), a problem a dict (grading.problem).
+    """
+    if len(payloads) != 1:
+        what = "no results" if not payloads else f"{len(payloads)} sets of results"
+        raise RejectedResultsError(f"the test cell sent {what} (expected one set)")
+    payload = payloads[0]
+    if not isinstance(payload, dict) or payload.get("grade_id") != grade_id:
+        raise RejectedResultsError("the test cell sent results for another test")
+    rows = payload.get("results")
+    if not isinstance(rows, list) or len(rows) > count:
+        raise RejectedResultsError("the test cell sent more results than it has inputs")
+    results: list = []
+    for row in rows:
+        if not isinstance(row, list) or len(row) != 2:
+            raise RejectedResultsError("the test cell sent results in an unknown form")
+        value, found = row
+        if found is not None:
+            if value is not None:
+                raise RejectedResultsError("the test cell sent results in an unknown form")
+            results.append((None, _problem(found)))
+        elif verdicts:
+            if not isinstance(value, bool | str):
+                raise RejectedResultsError("the test cell sent verdicts in an unknown form")
+            results.append((value, None))
+        else:
+            try:
+                array = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                text = "returned something that is not an array of numbers"
+                results.append((None, grading.problem("not_array", text)))
+                continue
+            results.append((array, None))
+    return results
+
+
+def assignment_folders(source: Path) -> list[Path]:
+    """The assignments under a source folder (``notebooks/``): folders with a catalogue."""
+    if not source.is_dir():
+        return []
+    return sorted(p for p in source.iterdir() if (p / CATALOGUE).is_file())
