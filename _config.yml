@@ -78,6 +78,7 @@ sphinx:
     book_assets: book/_ext
   extra_extensions:
     - sphinx_proof
+    - sphinx_exercise
     - sphinx-mathjax-offline
   config:
     bibtex_reference_style: author_year
