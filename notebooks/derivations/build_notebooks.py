@@ -829,8 +829,9 @@ $$
 $$ (eq-d05-textbook-log)
 
 This notebook proves the facts behind them symbolically (trace, skew part, eigenvalues and
-the range of the trace, the case $\tau = \pi$, and that they invert Rodrigues' formula for
-$0 < \tau < \pi$), then shows numerically where the formulas lose accuracy.
+the range of the trace, the case $\tau = \pi$, the axis from the symmetric part at every angle,
+and that they invert Rodrigues' formula for $0 < \tau < \pi$), then shows numerically where the
+formulas lose accuracy, and how far the axis read from $(R + I)/2$ is off near $\pi$.
 """,
     ),
     code(
@@ -936,6 +937,9 @@ root of its diagonal entry gives $\pm\omega$ (checked below as $x x^\top = \omeg
 normalised column $x$). Both signs are correct: $(\omega, \pi)$ and $(-\omega, \pi)$ give the
 same $R$.
 
+This holds at $\tau = \pi$ only. The next section gives the identity that holds at every angle,
+and the one to use near $\pi$.
+
 > **Note (lecture erratum 8).** The lecture's case split handles $\tau = 0$ only; at $\tau = \pi$
 > the axis comes from $(R + I)/2$ as above.
 """,
@@ -954,6 +958,74 @@ for j in range(3):
     assert sp.simplify(column * column.T / outer[j, j] - outer) == ZERO
 R_pi_flipped = (I3 + s * (-W) + v * (-W) ** 2).subs(at_pi)
 assert sp.expand(R_pi_flipped - R_pi) == ZERO
+""",
+    ),
+    md(
+        "symmetric-text",
+        r"""
+## The axis from the symmetric part, at every angle
+
+Rodrigues' formula and $W^2 = \omega\omega^\top - I$ give the symmetric part of $R$ at every angle:
+$(R + R^\top)/2 = I + v_\tau W^2 = c_\tau I + v_\tau\,\omega\omega^\top$, that is,
+
+$$
+S := \frac{R + R^\top}{2} - \cos\tau\, I = (1 - \cos\tau)\,\omega\omega^\top .
+$$ (eq-d05-symmetric-part)
+
+Its diagonal is $v_\tau (\omega^j)^2$ and sums to $v_\tau$, so the largest diagonal entry
+$S_{kk}$ is at least $v_\tau/3 > 0$ for $\tau \ne 0$. Column $k$ is $v_\tau\omega^k\,\omega$, with
+squared norm $v_\tau S_{kk}$; divided by its norm it is $x = \pm\omega$ (checked as
+$x x^\top = S / v_\tau = \omega\omega^\top$). The sign comes from the skew part:
+$a = \operatorname{vee}\big((R - R^\top)/2\big) = s_\tau\omega$, so $a \cdot \omega = s_\tau > 0$ for
+$0 < \tau < \pi$: keep the sign of $x$ that makes $a \cdot x > 0$. At $\tau = \pi$, $a = 0$ and either
+sign is a logarithm.
+
+At $\tau = \pi$ ($c_\tau = -1$, $v_\tau = 2$, $R$ symmetric) $S / v_\tau = (R + I)/2$: the previous section. Elsewhere $(R + I)/2$ is
+*not* $\omega\omega^\top$:
+
+$$
+\frac{R + I}{2} = \omega\omega^\top + \frac{\sin\tau}{2}\, W + \frac{1 + \cos\tau}{2}\,(I - \omega\omega^\top) ,
+$$ (eq-d05-r-plus-i)
+
+so its column $k$ is $\omega^k\omega + \tfrac12 \sin\tau\,(\omega \times e_k) + O\big((\pi - \tau)^2\big)$,
+and the axis read from it is turned away from $\omega$ by about
+$\tfrac12 (\pi - \tau)\sqrt{1 - (\omega^k)^2}/\lvert\omega^k\rvert$, an error of order $\pi - \tau$.
+
+SymPy checks both identities for a symbolic angle $\tau$ (with $\sin\tau$ and $\cos\tau$ as they are,
+reduced modulo $\lVert\omega\rVert^2 = 1$ only), and the column, norm and sign facts modulo all three
+relations.
+""",
+    ),
+    code(
+        "symmetric-part",
+        r"""
+unit_axis = [w1**2 + w2**2 + w3**2 - 1]
+
+
+def modulo_unit_axis(expr):
+    # remainder of expr modulo ||omega||^2 = 1; sin(tau) and cos(tau) stay as coefficients
+    return sp.reduced(sp.expand(expr), unit_axis, w3, w1, w2)[1]
+
+
+outer = omega * omega.T
+R_sym_tau = I3 + sp.sin(tau) * W + (1 - sp.cos(tau)) * W**2
+S_tau = (R_sym_tau + R_sym_tau.T) / 2 - sp.cos(tau) * I3
+assert (S_tau - (1 - sp.cos(tau)) * outer).applyfunc(modulo_unit_axis) == ZERO
+r_plus_i = outer + sp.sin(tau) / 2 * W + (1 + sp.cos(tau)) / 2 * (I3 - outer)
+assert ((R_sym_tau + I3) / 2 - r_plus_i).applyfunc(modulo_unit_axis) == ZERO
+assert (r_plus_i - outer).subs(tau, sp.pi) == ZERO  # (R + I)/2 = omega omega^T at pi only
+assert ((r_plus_i - outer) * omega).applyfunc(modulo_unit_axis) == sp.zeros(3, 1)
+
+S = (R + R.T) / 2 - c * I3
+assert normal_form_matrix(S - v * outer) == ZERO
+assert normal_form(S.trace() - v) == 0  # the largest diagonal entry is >= v_tau / 3
+for k in range(3):
+    column = S[:, k]
+    assert normal_form((column.T * column)[0, 0] - v * S[k, k]) == 0
+    assert normal_form_matrix(column * column.T - S[k, k] * S) == ZERO  # x x^T = S / v_tau
+a = skew_entries / 2
+assert normal_form_matrix(a - s * omega) == sp.zeros(3, 1)
+assert normal_form((a.T * omega)[0, 0] - s) == 0  # a . omega = sin(tau)
 """,
     ),
     md(
@@ -1034,8 +1106,10 @@ inside $(0, \pi)$ but not at the ends:
   exactly $1$ (for $\tau$ below about $10^{-8}$), the recovered angle is $0$ and the
   formula is $0/0$ = NaN.
 
-A robust logarithm switches method near $\pi$ (the symmetric part, as above) and uses a series
-for $\tau/(2\sin\tau)$ near $0$ (notebook *Small-angle series*). Here SciPy's
+A robust logarithm takes the angle from $\operatorname{atan2}(\lVert a\rVert, (\operatorname{Tr} R - 1)/2)$,
+switches method near $\pi$ (the axis from $S = (R + R^\top)/2 - \cos\tau\, I$, as above; not from
+$(R + I)/2$, see the last section) and uses a series for $\tau/(2\sin\tau)$ near $0$ (notebook
+*Small-angle series*). Here SciPy's
 `Rotation.from_matrix(R).as_rotvec()` stands in for such a robust method. Both are compared with
 the true rotation vector $w = \omega\tau$ over 20 random axes; the plot shows the largest relative
 error $\lVert \hat w - w \rVert / \tau$.
@@ -1114,6 +1188,93 @@ assert np.all(np.isnan(near_0_textbook[gaps <= 1e-9]))
 print(
     f"worst textbook error near pi: {np.nanmax(near_pi_textbook):.1e}; "
     f"worst SciPy error: {max(near_pi_scipy.max(), near_0_scipy.max()):.1e}"
+)
+""",
+    ),
+    md(
+        "r-plus-i-text",
+        r"""
+## The axis from $(R + I)/2$ near $\pi$
+
+Near $\pi$ the axis must come from the symmetric part. Reading it from $(R + I)/2$, which equals
+$\omega\omega^\top$ only at $\tau = \pi$, leaves the error of order $\pi - \tau$ predicted by
+{eq}`eq-d05-r-plus-i`. Both methods below take the column of largest diagonal entry, normalise
+it, fix the sign by $a \cdot x > 0$, and multiply by the angle
+$\operatorname{atan2}(\lVert a\rVert, (\operatorname{Tr} R - 1)/2)$; they differ only in the matrix the
+column comes from. The plot shows the worst error $\lVert \hat w - w\rVert$ of the rotation vector
+over the same 20 random axes, against the first-order prediction
+$\tfrac{\pi}{2}(\pi - \tau)\sqrt{1 - (\omega^k)^2}/\lvert\omega^k\rvert$ (worst axis; dashed).
+""",
+    ),
+    code(
+        "r-plus-i",
+        r"""
+def axis_from_column(M, a):
+    # the column of M with the largest diagonal entry, normalised, with a . x >= 0
+    k = int(np.argmax(np.diag(M)))
+    x = M[:, k] / np.linalg.norm(M[:, k])
+    return -x if a @ x < 0 else x
+
+
+def rotation_vector_errors(angle, axis):
+    R_num = Rotation.from_rotvec(angle * axis).as_matrix()
+    a = np.array([R_num[2, 1] - R_num[1, 2], R_num[0, 2] - R_num[2, 0], R_num[1, 0] - R_num[0, 1]]) / 2
+    cos_angle = (np.trace(R_num) - 1) / 2
+    recovered = np.arctan2(np.linalg.norm(a), cos_angle)
+    symmetric = (R_num + R_num.T) / 2 - cos_angle * np.eye(3)
+    plus_identity = (R_num + np.eye(3)) / 2
+    return [
+        np.linalg.norm(recovered * axis_from_column(M, a) - angle * axis)
+        for M in (symmetric, plus_identity)
+    ]
+
+
+pi_gaps = 10.0 ** -np.arange(1, 15.5, 0.5)
+errors = np.array([[rotation_vector_errors(np.pi - gap, axis) for axis in axes] for gap in pi_gaps])
+symmetric_errors, plus_identity_errors = errors[:, :, 0], errors[:, :, 1]
+k_of_axis = np.argmax(axes**2, axis=1)  # the largest diagonal entry of omega omega^T
+omega_k = np.abs(axes[np.arange(len(axes)), k_of_axis])
+predicted = np.pi / 2 * pi_gaps[:, None] * np.sqrt(1 - omega_k**2) / omega_k
+
+fig, ax = plt.subplots(figsize=(6, 4))
+ax.loglog(pi_gaps, np.maximum(plus_identity_errors.max(axis=1), 1e-17), "o-", label="column of (R + I)/2")
+ax.loglog(pi_gaps, np.maximum(symmetric_errors.max(axis=1), 1e-17), "s-", label="column of (R + Rᵀ)/2 − cos τ I")
+ax.loglog(pi_gaps, predicted.max(axis=1), "k--", lw=0.8, label="(π/2)(π − τ)·√(1 − ωₖ²)/|ωₖ|")
+ax.set_xlabel("π − τ")
+ax.set_ylabel("max ‖ŵ − w‖")
+ax.set_ylim(1e-17, 1)
+ax.invert_xaxis()
+ax.legend()
+plt.show()
+""",
+    ),
+    md(
+        "r-plus-i-assert-text",
+        r"""
+What the plot shows, asserted: the symmetric part gives the rotation vector to rounding at every
+distance from $\pi$. The error of $(R + I)/2$ follows the first-order prediction per axis (within
+1 % for $10^{-10} \le \pi - \tau \le 10^{-3}$), so it is proportional to $\pi - \tau$: a fitted
+log-log slope of 1, and a factor 100 between $\pi - \tau = 10^{-4}$ and $10^{-6}$. It is at most
+$(\pi/\sqrt 2)(\pi - \tau)$ (since $(\omega^k)^2 \ge 1/3$), far above $10^{-7}$ at
+$\pi - \tau = 10^{-6}$.
+""",
+    ),
+    code(
+        "r-plus-i-assertions",
+        r"""
+assert symmetric_errors.max() < 1e-14
+first_order = (pi_gaps >= 1e-10) & (pi_gaps <= 1e-3)
+ratio = plus_identity_errors[first_order] / predicted[first_order]
+assert np.all(np.abs(ratio - 1) < 0.01), ratio
+slope = np.polyfit(np.log10(pi_gaps[first_order]), np.log10(plus_identity_errors[first_order].max(axis=1)), 1)[0]
+assert abs(slope - 1) < 0.01, slope
+worst = plus_identity_errors.max(axis=1)
+assert np.isclose(worst[pi_gaps == 1e-4][0] / worst[pi_gaps == 1e-6][0], 100, rtol=0.01)
+assert np.all(plus_identity_errors <= np.pi / np.sqrt(2) * pi_gaps[:, None] * (1 + 1e-6) + 1e-15)
+assert worst[pi_gaps == 1e-6][0] > 1e-7
+print(
+    f"(R + I)/2: {worst[pi_gaps == 1e-4][0]:.1e} at pi - tau = 1e-4, "
+    f"{worst[pi_gaps == 1e-6][0]:.1e} at 1e-6; symmetric part: {symmetric_errors.max():.1e}"
 )
 """,
     ),
