@@ -915,8 +915,10 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
             "for generic rotations (angles 0.05 to pi - 0.05)",
             rotations,
             atol=1e-11,
-            hint=f"The angle is arccos((tr R - 1)/2) in radians, the axis from "
-            f"(R - R^T)/2 = sin(tau) [omega]x; see the course book, chapter {BOOK_LOG}.",
+            hint=f"With a = vee((R - R^T)/2) = sin(tau) omega and c = (tr R - 1)/2 = "
+            f"cos(tau), the angle in radians is tau = atan2(|a|, c) (accurate at every angle, "
+            f"unlike arccos(c)) and w = a tau / sin(tau); see the course book, chapter "
+            f"{BOOK_LOG}.",
         )
     )
     tiny = np.array([0.0, 1e-300, 1e-200, 1e-12, 1e-8])
@@ -946,7 +948,10 @@ def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR09
             rotations,
             atol=1e-7,
             hint=f"Near pi, dividing by 2 sin(tau) divides two tiny numbers: take the "
-            f"axis from the symmetric part (R + R^T)/2 instead; see the course book, "
+            f"axis from the symmetric part (R + R^T)/2 - cos(tau) I = (1 - cos tau) omega "
+            f"omega^T instead (not (R + I)/2, which equals omega omega^T only at tau = pi): "
+            f"its column of largest diagonal entry, normalized, with the sign that makes "
+            f"a . omega = sin(tau) > 0 for a = vee((R - R^T)/2); see the course book, "
             f"chapter {BOOK_LOG}.",
         )
     )
