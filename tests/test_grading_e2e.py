@@ -81,6 +81,98 @@ def hat_sym(a):
 def verify_lemma(hat_fn):
     return True
 """
+# Answers written from the book's text, step by step, as a student would: hat from eq-hat
+# (so3.md), vee averaging the pairs of entries (the exercise's advice), exp_so3 from
+# eq-rodrigues-rotvec with the series eq-small-angle near 0 and 1 - cos = 2 sin^2(tau/2)
+# (rodrigues.md), log_so3 with the atan2 angle, the tau/sin(tau) series near 0, the skew part
+# away from pi and the symmetric part minus cos(tau) I near pi (logarithm.md), and the Lemma
+# (so3.md) expanded in SymPy. BOOK_LOG_R_PLUS_I reads the axis near pi from (R + I)/2, which
+# equals omega omega^T only at tau = pi: off by O(pi - tau).
+BOOK_HAT = """\
+def hat(w):
+    # [a]x of eq-hat: [a]x b = a x b
+    a1, a2, a3 = np.asarray(w, dtype=float)
+    return np.array([[0.0, -a3, a2], [a3, 0.0, -a1], [-a2, a1, 0.0]])
+"""
+BOOK_VEE = """\
+def vee(W):
+    # read a off [a]x, averaging each pair of entries
+    W = np.asarray(W, dtype=float)
+    return np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]]) / 2
+"""
+BOOK_EXP = """\
+def exp_so3(w):
+    # exp([w]x) = I + (s/tau) [w]x + (v/tau^2) [w]x^2, with the series of eq-small-angle near 0
+    # and 1 - cos(tau) = 2 sin(tau/2)^2 against cancellation
+    w = np.asarray(w, dtype=float)
+    tau = np.linalg.norm(w)
+    if tau < 1e-4:
+        sin_over_tau = 1 - tau**2 / 6 + tau**4 / 120
+        v_over_tau_sq = 1 / 2 - tau**2 / 24 + tau**4 / 720
+    else:
+        sin_over_tau = np.sin(tau) / tau
+        v_over_tau_sq = 2 * np.sin(tau / 2) ** 2 / tau**2
+    W = hat(w)
+    return np.eye(3) + sin_over_tau * W + v_over_tau_sq * (W @ W)
+"""
+BOOK_LOG_HEAD = """\
+def log_so3(R):
+    # a = vee((R - R^T)/2) = sin(tau) omega, tau = atan2(|a|, (tr R - 1)/2)
+    R = np.asarray(R, dtype=float)
+    a = vee((R - R.T) / 2)
+    s = np.linalg.norm(a)
+    c = (np.trace(R) - 1) / 2
+    tau = np.arctan2(s, c)
+    if tau < 1e-4:  # near 0: tau / sin(tau) = 1 + tau^2 / 6 + ...
+        return a * (1 + tau**2 / 6)
+    if tau < np.pi - 1e-3:  # away from pi: w = a tau / sin(tau)
+        return a * tau / s
+"""
+BOOK_LOG = (
+    BOOK_LOG_HEAD
+    + """\
+    # near pi: (R + R^T)/2 - cos(tau) I = (1 - cos tau) omega omega^T
+    S = (R + R.T) / 2 - c * np.eye(3)
+    k = np.argmax(np.diag(S))
+    omega = S[:, k] / np.linalg.norm(S[:, k])
+    if a @ omega < 0:
+        omega = -omega
+    return tau * omega
+"""
+)
+BOOK_LOG_R_PLUS_I = (
+    BOOK_LOG_HEAD
+    + """\
+    # near pi: omega omega^T = (R + I)/2 (true at tau = pi only)
+    M = (R + np.eye(3)) / 2
+    k = np.argmax(np.diag(M))
+    omega = M[:, k] / np.linalg.norm(M[:, k])
+    if a @ omega < 0:
+        omega = -omega
+    return tau * omega
+"""
+)
+BOOK_LEMMA = """\
+def hat_sym(a):
+    return sp.Matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def verify_lemma(hat_fn):
+    # [a]x^2 = a a^T - |a|^2 I and [a]x^3 = -|a|^2 [a]x
+    a = sp.Matrix(sp.symbols("a1 a2 a3", real=True))
+    A = hat_fn(a)
+    norm_sq = a.dot(a)
+    square = sp.expand(A**2 - (a * a.T - norm_sq * sp.eye(3)))
+    cube = sp.expand(A**3 + norm_sq * A)
+    return square == sp.zeros(3, 3) and cube == sp.zeros(3, 3)
+"""
+BOOK_ANSWERS = {
+    "hat_answer": BOOK_HAT,
+    "vee_answer": BOOK_VEE,
+    "exp_so3_answer": BOOK_EXP,
+    "log_so3_answer": BOOK_LOG,
+    "verify_lemma_answer": BOOK_LEMMA,
+}
 # Right answers that warn and print to stderr: no cell may lose points for that.
 EXP_NOISY = """\
 import sys
@@ -158,6 +250,8 @@ def course(tmp_path_factory) -> dict:
     submit("vee_wrong_entries", {"vee_answer": VEE_WRONG_ENTRIES})
     submit("endless_log", {"log_so3_answer": LOG_ENDLESS})
     submit("lemma_always_true", {"verify_lemma_answer": LEMMA_ALWAYS_TRUE})
+    submit("book_method", BOOK_ANSWERS)
+    submit("book_r_plus_i", {**BOOK_ANSWERS, "log_so3_answer": BOOK_LOG_R_PLUS_I})
     submit("own_check", {"hat_answer": HAT_TRANSPOSED + OWN_CHECK})
     submit(
         "noisy_but_right", {"exp_so3_answer": EXP_NOISY, "log_so3_answer": noisy_log(log_answer)}
@@ -235,6 +329,26 @@ def test_source_solution_scores_full_marks_and_blank_scores_zero(course) -> None
 
 def test_warnings_and_stderr_of_student_code_cost_nothing(course) -> None:
     assert_points(course, "noisy_but_right", lose=[], keep=list(FUNCTIONS))
+
+
+def test_answers_written_from_the_book_score_full_marks(course) -> None:
+    totals = course["totals"]["book_method"]
+    assert totals["status"] == "graded"
+    assert float(totals["score"]) == float(totals["max_score"]) > 0
+    assert_points(course, "book_method", lose=[], keep=list(FUNCTIONS))
+
+
+def test_axis_from_r_plus_i_near_pi_loses_the_near_pi_points_only(course) -> None:
+    assert_points(
+        course,
+        "book_r_plus_i",
+        lose=["log_so3_near_pi"],
+        keep=["hat", "vee", "exp_so3", "verify_lemma"],
+    )
+    for grade_id in graded_ids(course, "log_so3"):
+        if grade_id != "log_so3_near_pi":
+            score = float(course["scores"][("book_r_plus_i", grade_id)])
+            assert score == course["max_scores"][grade_id], grade_id
 
 
 def test_textbook_log_fails_near_pi_and_keeps_the_other_functions(course) -> None:
