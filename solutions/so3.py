@@ -344,32 +344,35 @@ def exp_so3_axis_angle(
 
 
 def _log_block(
-    R: FloatArray, out: FloatArray, offset: int, batch: tuple[int, ...], tol: float, name: str = "R"
+    R: FloatArray, out: FloatArray, offset: int, batch: tuple[int, ...], tol: float
 ) -> None:
     """``out[:] = log_so3(R)`` for one block of matrices, after checking they are rotations."""
     r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
     r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
     r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
 
-    # Check: max |R^T R - I| <= tol (G[i, j] = column i . column j), then det R > 0.
+    # E = R^T R - I (E[i, j] = column i . column j - delta_ij, symmetric).
     with np.errstate(over="ignore", invalid="ignore"):
-        err = np.abs(r00 * r00 + r10 * r10 + r20 * r20 - 1.0)
-        np.maximum(err, np.abs(r01 * r01 + r11 * r11 + r21 * r21 - 1.0), out=err)
-        np.maximum(err, np.abs(r02 * r02 + r12 * r12 + r22 * r22 - 1.0), out=err)
-        np.maximum(err, np.abs(r00 * r01 + r10 * r11 + r20 * r21), out=err)
-        np.maximum(err, np.abs(r00 * r02 + r10 * r12 + r20 * r22), out=err)
-        np.maximum(err, np.abs(r01 * r02 + r11 * r12 + r21 * r22), out=err)
+        e00 = r00 * r00 + r10 * r10 + r20 * r20 - 1.0
+        e11 = r01 * r01 + r11 * r11 + r21 * r21 - 1.0
+        e22 = r02 * r02 + r12 * r12 + r22 * r22 - 1.0
+        e01 = r00 * r01 + r10 * r11 + r20 * r21
+        e02 = r00 * r02 + r10 * r12 + r20 * r22
+        e12 = r01 * r02 + r11 * r12 + r21 * r22
+        err = np.abs(e00)
+        for e in (e11, e22, e01, e02, e12):
+            np.maximum(err, np.abs(e), out=err)
+    # Check: max |R^T R - I| <= tol, then det R > 0.
     bad = ~(err <= tol)  # also catches NaN (non-finite input or overflow)
     if bad.any():
         first = int(np.argmax(bad))
         if not np.isfinite(R[first]).all():
             first = int(np.argmax(~np.isfinite(R).all(axis=(1, 2))))
             raise ValueError(
-                f"{name} must have finite entries; found NaN or infinity"
-                + _at(offset + first, batch)
+                "R must have finite entries; found NaN or infinity" + _at(offset + first, batch)
             )
         raise ValueError(
-            f"{name} must be a rotation matrix (orthogonal: max |R^T R - I| <= tol={tol:g}); "
+            f"R must be a rotation matrix (orthogonal: max |R^T R - I| <= tol={tol:g}); "
             f"got max |R^T R - I| = {err[first]:.3g}" + _at(offset + first, batch)
         )
     det = r00 * (r11 * r22 - r12 * r21)
@@ -379,10 +382,31 @@ def _log_block(
     if bad.any():
         first = int(np.argmax(bad))
         raise ValueError(
-            f"{name} must be a rotation matrix (det = +1); got det = {det[first]:.6g}, "
+            f"R must be a rotation matrix (det = +1); got det = {det[first]:.6g}, "
             "a reflection" + _at(offset + first, batch)
         )
 
+    # Replace R by its nearest rotation, the polar factor Q = R (R^T R)^(-1/2) = R (I + E)^(-1/2)
+    # = R (I - E/2 + 3 E**2/8 - 5 E**3/16 + ...), to O(|E|**3): r_ij <- r_ij - sum_k r_ik h_kj
+    # with H = E/2 - 3 E**2/8 (symmetric). H is of the size of E, so its rounding is far below
+    # that of R; for an exact rotation up to rounding, H is of the order of eps.
+    e = ((e00, e01, e02), (e01, e11, e12), (e02, e12, e22))
+    h: list[list[FloatArray]] = [[e00] * 3 for _ in range(3)]
+    for i in range(3):
+        for j in range(i, 3):
+            hij = e[i][0] * e[0][j]
+            hij += e[i][1] * e[1][j]
+            hij += e[i][2] * e[2][j]
+            hij *= -0.375
+            hij += 0.5 * e[i][j]
+            h[i][j] = h[j][i] = hij
+    rows = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (
+        tuple(row[j] - (row[0] * h[0][j] + row[1] * h[1][j] + row[2] * h[2][j]) for j in range(3))
+        for row in rows
+    )
+
+    # From here on r_ij are the entries of Q.
     # a = vee((R - R^T)/2) = sin(tau) omega, c = (tr R - 1)/2 = cos(tau), tau = atan2(|a|, c).
     a0 = r21 - r12
     a0 *= 0.5
@@ -462,9 +486,13 @@ def log_so3(R: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
       makes ``a . omega > 0``. At ``tau = pi`` exactly (``a . omega = 0``, both ``+-pi omega``
       are logarithms) the sign makes the first nonzero component of ``omega`` positive.
 
-    A matrix with rounding noise gets, to first order, the logarithm of the nearest rotation;
-    a trace slightly above 3 or below -1 is fine. ``R`` must have ``max |R^T R - I| <= tol`` and
-    ``det R > 0``, else ValueError. Shape ``(..., 3, 3) -> (..., 3)``.
+    A matrix that is a rotation only up to rounding or noise gets the logarithm of its nearest
+    rotation, the orthogonal polar factor ``Q = R (R^T R)^(-1/2)``: the formulas above are applied
+    to ``R (I - E/2 + 3 E**2/8)``, ``E = R^T R - I``, which is ``Q`` up to about
+    ``5/16 |E|_2**3`` (below 1e-17 for ``max |E| <= 1e-6``), the first terms of
+    ``(I + E)^(-1/2)``. A trace slightly above 3 or below -1 is fine. ``R`` must have
+    ``max |R^T R - I| <= tol`` and ``det R > 0``, else ValueError.
+    Shape ``(..., 3, 3) -> (..., 3)``.
     """
     R = _as_real_array(R, "R", (3, 3))
     batch = R.shape[:-2]

@@ -16,18 +16,24 @@ The reference is written here, at 50 significant digits, with mpmath only (it sh
 
 Tolerances are the targets of the reference implementation: exp within 2e-15 (Frobenius) and
 ``|R^T R - I| <= 4e-15``; log within ``2e-15 max(1, t)`` (up to sign only at t = pi), relative
-error <= 1e-15 below t = 1e-6, and ``|exp(log R) - R| <= 4e-15``.
+error <= 1e-15 below t = 1e-6, and ``|exp(log R) - R| <= 4e-15``. A rotation with noise,
+``R = Q0 (I + eps S)`` (``S`` symmetric, ``eps`` up to 1e-6), gets the logarithm of its nearest
+rotation within ``2e-15 max(1, t) + 30 e**3`` (``e = max |R^T R - I|``): not only to first order.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
 import mpmath
 import numpy as np
 import pytest
+import sympy
+from hypothesis import given, settings, target
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -342,6 +348,78 @@ def test_log_of_noisy_rotation_is_log_of_nearest_rotation(noise: float) -> None:
         worst = max(worst, err / np.abs(E).max())
         assert err <= 10 * np.abs(E).max(), f"noisy log error {err:.3g}, {name}, {tau!r}"
     print(f"noise {noise:g}: worst error / noise = {worst:.2f}")
+
+
+@st.composite
+def noisy_rotations(draw) -> tuple[np.ndarray, float, float]:
+    """``(R, tau, eps)``: ``R = Q0 (I + eps S)`` in float64, ``Q0`` the rounded rotation by
+    ``tau in (0, pi]`` about a random axis, ``S`` random symmetric with ``|S|_2 = 1``."""
+    v = np.array(draw(st.lists(st.floats(-1, 1), min_size=3, max_size=3)))
+    axis = v / np.linalg.norm(v) if np.linalg.norm(v) > 1e-3 else AXES["generic 3"]
+    tau = draw(
+        st.one_of(
+            st.floats(min_value=1e-300, max_value=1e-3),
+            st.floats(min_value=1e-3, max_value=math.pi - 1e-3),
+            st.floats(min_value=1e-14, max_value=1e-3).map(lambda d: math.pi - d),
+            st.just(math.pi),
+        )
+    )
+    eps = 10.0 ** draw(st.floats(min_value=-12, max_value=-6))
+    s00, s11, s22, s01, s02, s12 = draw(st.lists(st.floats(-1, 1), min_size=6, max_size=6))
+    S = np.array([[s00, s01, s02], [s01, s11, s12], [s02, s12, s22]])
+    norm = np.linalg.norm(S, 2)
+    S = S / norm if norm > 1e-3 else np.diag([1.0, -0.5, 0.25])
+    Q0 = mp_round(mp_exp(axis * tau))
+    return Q0 @ (np.eye(3) + eps * S), tau, eps
+
+
+@settings(max_examples=300, deadline=None, derandomize=os.environ.get("CI") == "true")
+@given(noisy_rotations())
+def test_log_of_noisy_rotation_is_log_of_polar_factor(case) -> None:
+    """Not only to first order: ``|log_so3(R) - log Q| <= 2e-15 max(1, t) + 30 e**3``, where
+    ``Q`` is the polar factor of ``R`` and ``e = max |R^T R - I|`` (at most about 2 eps).
+
+    ``log_so3`` uses ``R (I - E/2 + 3 E**2/8)``, ``E = R^T R - I``, which is ``Q`` up to
+    ``5/16 |E|_2**3`` (``|E|_2 <= 3 e``); the log amplifies it by at most about 3.5. Without the
+    correction the error is of the order of ``eps`` (0.05 ``eps`` to 3.5 ``eps`` measured),
+    far above the bound for every ``eps``.
+    """
+    R, tau, eps = case
+    e = float(np.abs(R.T @ R - np.eye(3)).max())
+    w = log_so3(R, tol=1e-5)  # e reaches 2e-6 at eps = 1e-6, above the default tol
+    ref, at_pi = mp_log_reference(R)
+    with mpmath.workdps(DPS):
+        tau_ref = mpmath.sqrt(sum(x**2 for x in ref))
+        err = mp_dist(w, ref)
+        if at_pi:
+            err = min(err, mp_dist(-w, ref))
+        elif tau_ref > math.pi - 1e-5:
+            # the same rotation as ref, the other side of pi: w_ref (1 - 2 pi / t_ref)
+            err = min(err, mp_dist(w, ref * (1 - 2 * mpmath.pi / tau_ref)))
+    bound = 2e-15 * max(1.0, float(tau_ref)) + 30 * e**3
+    target(err / bound, label="error / bound")
+    assert err <= bound, f"error {err:.3g} > {bound:.3g} at tau = {tau!r}, eps = {eps:.3g}"
+
+
+def test_polar_correction_is_third_order() -> None:
+    """``(1 + x)^(-1/2) = 1 - x/2 + 3 x**2/8 - 5 x**3/16 + O(x**4)`` (SymPy), and where the
+    cubic term dominates rounding (``e`` = 1e-4 ... 1e-2) the log error is within ``30 e**3``."""
+    x = sympy.symbols("x")
+    series = sympy.series((1 + x) ** sympy.Rational(-1, 2), x, 0, 4).removeO()
+    expected = 1 - x / 2 + sympy.Rational(3, 8) * x**2 - sympy.Rational(5, 16) * x**3
+    assert sympy.expand(series - expected) == 0
+    rng = np.random.default_rng(11)
+    for size in (1e-4, 1e-3, 1e-2):
+        for tau in (0.3, 2.0, 3.1):
+            axis = _unit(rng.normal(size=3))
+            A = rng.normal(size=(3, 3))
+            S = (A + A.T) / np.linalg.norm(A + A.T, 2)
+            R = mp_round(mp_exp(axis * tau)) @ (np.eye(3) + size * S)
+            e = float(np.abs(R.T @ R - np.eye(3)).max())
+            ref, _ = mp_log_reference(R)
+            err = mp_dist(log_so3(R, tol=0.1), ref)
+            assert err <= 30 * e**3, f"error {err:.3g} > 30 e**3 = {30 * e**3:.3g} at {size:g}"
+            assert err >= 1e-3 * e**3 or size < 1e-3  # the cubic term is there, above rounding
 
 
 def test_log_trace_outside_range_is_finite() -> None:
