@@ -53,6 +53,25 @@ def unpack(text: str) -> np.ndarray:
     return np.load(io.BytesIO(raw), allow_pickle=False)
 
 
+SAME_INPUTS_RTOL = 1e-12
+"""Embedded arrays that agree to this, relative to the size of each input, are the same inputs:
+a few ulps, since another CPU's libm may round the reference's sines and square roots
+differently in the last bit; any intended change of an input is far larger."""
+
+
+def same_inputs(x: np.ndarray, y: np.ndarray, rtol: float = SAME_INPUTS_RTOL) -> bool:
+    """Equal shapes, and every entry of input ``k`` (``y[k]``, along the first axis) within
+    ``rtol * max |y[k]|`` of ``x`` (equal infinities and NaNs match)."""
+    if x.shape != y.shape:
+        return False
+    scale = np.abs(y)
+    if y.ndim >= 2 and y.size:
+        scale = scale.max(axis=tuple(range(1, y.ndim)), keepdims=True)
+    with np.errstate(invalid="ignore"):
+        close = np.abs(x - y) <= rtol * scale
+    return bool((close | (x == y) | (np.isnan(x) & np.isnan(y))).all())
+
+
 # --------------------------------------------------------------------------------------------
 # Cell texts
 # --------------------------------------------------------------------------------------------
@@ -730,10 +749,12 @@ class HiddenTest:
 
         The inputs are read from ``source``, the released text of the cell (as the gradebook
         holds it), and the expected values computed from them with ``reference[function]``.
+        Inputs that are not those of this catalogue (other shape or values, ``same_inputs``)
+        raise RuntimeError: the assignment changed after the release.
         """
         found = INPUTS.findall(source)
         inputs = unpack(found[0]) if len(found) == 1 else None
-        if inputs is None or inputs.shape != self.inputs.shape:
+        if inputs is None or not same_inputs(inputs, self.inputs):
             raise RuntimeError(
                 f"the released test cell {self.grade_id} does not match grader/make_assignment.py"
                 " (changed after the release?): release the assignment again"
@@ -1276,12 +1297,11 @@ def generate() -> nbformat.NotebookNode:
 BLOB = re.compile(r'unpack\(\\?"([A-Za-z0-9+/=]+)\\?"\)')  # in cell text or JSON
 
 
-def differences(committed: str, generated: str, rtol: float = 1e-12) -> list[str]:
+def differences(committed: str, generated: str, rtol: float = SAME_INPUTS_RTOL) -> list[str]:
     """How two notebook texts differ, with embedded arrays compared to rtol.
 
     Everything but the embedded arrays must be equal character for character; the arrays must
-    have equal shapes and agree to ``rtol`` (a few ulps: another CPU's libm may round the
-    reference's sines and square roots differently in the last bit).
+    be the same inputs (``same_inputs``: equal shapes, agreement to ``rtol``).
     """
     if committed == generated:
         return []
@@ -1290,7 +1310,7 @@ def differences(committed: str, generated: str, rtol: float = 1e-12) -> list[str
     found = []
     for k, (a, b) in enumerate(zip(BLOB.findall(committed), BLOB.findall(generated), strict=True)):
         x, y = unpack(a), unpack(b)
-        if x.shape != y.shape or not np.allclose(x, y, rtol=rtol, atol=0.0):
+        if not same_inputs(x, y, rtol):
             found.append(f"embedded array {k} differs")
     return found
 

@@ -220,19 +220,43 @@ def test_the_grader_judges_results_with_the_reference_and_names_the_worst_input(
     assert message.startswith("exp_so3 calls scipy.linalg.expm: implement Rodrigues' formula")
 
 
-def test_the_expected_values_come_from_the_inputs_in_the_released_text(exp_tiny) -> None:
-    """The grader reads the inputs from the cell text the gradebook holds, and refuses a cell
-    that does not match its catalogue (the assignment changed after the release)."""
+def test_a_released_cell_whose_inputs_do_not_match_the_catalogue_is_refused(exp_tiny) -> None:
+    """The grader reads the inputs from the cell text the gradebook holds and refuses a cell
+    whose inputs differ from its catalogue in shape or in value (the assignment changed after
+    the release); last-bit differences (another CPU's libm) are not a change."""
     reference = ma.reference_functions()
     payload = {"grade_id": exp_tiny.grade_id, "results": right_rows(exp_tiny)}
-    other = exp_tiny.inputs * 2.0
-    moved = exp_tiny.source().replace(ma.pack(exp_tiny.inputs), ma.pack(other))
-    assert moved != exp_tiny.source()
-    message = ma.judge(exp_tiny, moved, [payload], reference)
-    assert message is not None and "inputs fail" in message  # judged against 2x the inputs
-    with pytest.raises(RuntimeError, match="release the assignment again"):
-        ma.judge(exp_tiny, exp_tiny.source().replace(ma.pack(exp_tiny.inputs), ma.pack(other[:2])),
-                 [payload], reference)  # fmt: skip
+    blob = ma.pack(exp_tiny.inputs)
+    assert ma.judge(exp_tiny, exp_tiny.source(), [payload], reference) is None
+    nudged = exp_tiny.inputs * (1 + 2e-16)
+    assert not np.array_equal(nudged, exp_tiny.inputs)  # some entries moved by an ulp
+    assert ma.judge(exp_tiny, exp_tiny.source().replace(blob, ma.pack(nudged)), [payload],
+                    reference) is None  # fmt: skip
+    changed = exp_tiny.inputs.copy()
+    changed[-1, 0] *= 2.0  # same shape, one value changed
+    shorter = exp_tiny.inputs[:2]
+    for inputs in (exp_tiny.inputs * 2.0, changed, shorter):
+        moved = exp_tiny.source().replace(blob, ma.pack(inputs))
+        assert moved != exp_tiny.source()
+        with pytest.raises(RuntimeError, match="release the assignment again"):
+            ma.judge(exp_tiny, moved, [payload], reference)
+
+
+def test_same_inputs_compares_each_input_to_its_own_size() -> None:
+    rotations = np.array([np.eye(3), [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]])
+    assert ma.same_inputs(rotations, rotations.copy())
+    ulp = rotations.copy()
+    ulp[0, 0, 1] = 1e-17  # an entry that is 0 in one build and rounding in another
+    assert ma.same_inputs(ulp, rotations)
+    moved = rotations.copy()
+    moved[1, 2, 2] = 1.0 - 1e-9
+    assert not ma.same_inputs(moved, rotations)
+    assert not ma.same_inputs(rotations[:1], rotations)
+    tiny = np.array([[1e-300, 0.0, 0.0], [1.0, 2.0, 3.0]])
+    assert not ma.same_inputs(np.array([[2e-300, 0.0, 0.0], [1.0, 2.0, 3.0]]), tiny)
+    assert ma.same_inputs(np.array([[1e-300 * (1 + 1e-15), 0.0, 0.0], [1.0, 2.0, 3.0]]), tiny)
+    assert ma.same_inputs(np.array([[np.nan, np.inf]]), np.array([[np.nan, np.inf]]))
+    assert not ma.same_inputs(np.array([[np.nan, 1.0]]), np.array([[0.0, 1.0]]))
 
 
 FORGED = {
