@@ -51,7 +51,9 @@ import safeguards  # noqa: E402 (next to this file)
 DEFAULT_ASSIGNMENT = "so3-exp-log"
 GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
 KEEP_BACKUPS = 20
-SHORTCUT = re.compile(r"^(\w+) (calls \S+?|reads grading data \([^)]*\)|runs while a thread[^:]*):")
+# checks.shortcut_message: "<function> calls <routine>: <advice>", the routine's name may have
+# spaces ("SymPy's Matrix.exp").
+SHORTCUT = re.compile(r"^(\w+) (calls [^:]+):")
 
 
 def load_config() -> Config:

@@ -795,7 +795,7 @@ def pi_rotation(axis: Sequence[float]) -> np.ndarray:
     return 2.0 * np.outer(omega, omega) - np.eye(3)
 
 
-def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:  # noqa: PLR0915
+def hidden_tests(hat, vee, exp_so3, log_so3) -> list[HiddenTest]:
     """Every hidden test, with inputs from a fixed seed and expected values from the reference."""
     rng = np.random.default_rng(SEED)
     axes = unit_vectors(rng, 40)
@@ -1242,9 +1242,9 @@ def failed_checks(
     judges them: each graded cell's text runs here (no kernel) and what it sends is compared
     with the reference."""
     namespace: dict = {"__name__": "__main__"}
-    exec(HELPERS, namespace)  # noqa: S102 (this script's own cell texts)
+    exec(HELPERS, namespace)  # this script's own cell texts
     for answer in solutions:
-        exec(answer, namespace)  # noqa: S102
+        exec(answer, namespace)
     sent: list[object] = []
     grading = sys.modules["so3_grading"]
     for helper in (grading.report, grading.report_verdicts):
@@ -1254,7 +1254,7 @@ def failed_checks(
     for test in tests:
         sent.clear()
         with contextlib.redirect_stdout(io.StringIO()):
-            exec(test.source(), namespace)  # noqa: S102
+            exec(test.source(), namespace)
         message = judge(test, test.source(), list(sent), reference)
         if message is not None:
             failures.append(f"{test.grade_id}: {message}")

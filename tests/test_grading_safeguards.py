@@ -93,3 +93,26 @@ def test_a_check_error_in_feedback_loses_the_students_own_exception_text() -> No
     assert cleaned.startswith("f: on r the function raised ValueError (1 of 2 inputs fail).")
     verdicts = "v: r: for a the function raised KeyError: SECRET; for b ....\nHint: h"
     assert "SECRET" not in safeguards._without_student_text(verdicts)
+
+
+def test_the_report_names_every_shortcut_the_helpers_emit() -> None:
+    """course.SHORTCUT reads the routine out of checks.shortcut_message, for the forms of name
+    the helpers of make_assignment.py give (dotted, with spaces, the profiler)."""
+    import checks
+    import course
+
+    labels = [
+        "scipy.linalg.expm",
+        "scipy.spatial.transform.Rotation.from_rotvec",
+        "SymPy's Matrix.exp",
+        "SymPy's Quaternion",
+        "SymPy's ReferenceFrame.orient",
+        "sys.setprofile",
+    ]
+    for label in labels:
+        message = checks.shortcut_message("exp_so3", "for tiny angles (|w| = 0)", f"calls {label}")
+        match = course.SHORTCUT.match(" ".join(message.split()))
+        assert match is not None and match.groups() == ("exp_so3", f"calls {label}"), message
+    failure = "exp_so3: for tiny angles: max |error| = 1 (1 of 6 inputs fail). Hint: calls: x"
+    assert course.SHORTCUT.match(failure) is None
+    assert course.SHORTCUT.match("hat raised ValueError: calls nothing: x") is None

@@ -37,8 +37,6 @@ def _grader_sandbox_block_shortcuts() -> None:
         routine.__name__ = routine.__qualname__ = name
         return routine
 
-    blocked = []  # (owner, name): what was replaced
-
     def block(owner, names, label_of):
         for name in names:
             original = vars(owner)[name]  # KeyError: the library changed, stop the kernel
@@ -46,7 +44,6 @@ def _grader_sandbox_block_shortcuts() -> None:
             if isinstance(original, (staticmethod, classmethod)):
                 replacement = staticmethod(replacement)
             setattr(owner, name, replacement)
-            blocked.append((owner, name))
 
     # SymPy's matrix functions: exp and log (also reached by sympy.exp(M), sympy.E**M), their
     # helpers of the Jordan blocks, and f(M) for any analytic f.
