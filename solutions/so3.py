@@ -93,6 +93,9 @@ a rotation vector where an axis was expected).
 """
 
 
+_IDENTITY: FloatArray = np.eye(3)[:, :, None]
+"""The identity as a (3, 3, 1) array: subtracted from the (3, 3, n) entries of ``R^T R``."""
+
 _BLOCK: int = 8192
 """Batches are processed in blocks of this many elements, so that the temporaries stay in the
 CPU cache. Every operation is element-wise, so the results do not depend on it."""
@@ -347,21 +350,16 @@ def _log_block(
     R: FloatArray, out: FloatArray, offset: int, batch: tuple[int, ...], tol: float
 ) -> None:
     """``out[:] = log_so3(R)`` for one block of matrices, after checking they are rotations."""
-    r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
-    r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
-    r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
-
-    # E = R^T R - I (E[i, j] = column i . column j - delta_ij, symmetric).
+    # T[i, j] = R[:, i, j]: each entry contiguous over the block, so that the 3x3 products
+    # below are one call per term (T[k, :, None] * T[k, None, :] is the outer product of row k).
+    T = np.ascontiguousarray(R.transpose(1, 2, 0))
+    # E = R^T R - I, E[i, j] = sum_k R[k, i] R[k, j] - delta_ij (symmetric).
     with np.errstate(over="ignore", invalid="ignore"):
-        e00 = r00 * r00 + r10 * r10 + r20 * r20 - 1.0
-        e11 = r01 * r01 + r11 * r11 + r21 * r21 - 1.0
-        e22 = r02 * r02 + r12 * r12 + r22 * r22 - 1.0
-        e01 = r00 * r01 + r10 * r11 + r20 * r21
-        e02 = r00 * r02 + r10 * r12 + r20 * r22
-        e12 = r01 * r02 + r11 * r12 + r21 * r22
-        err = np.abs(e00)
-        for e in (e11, e22, e01, e02, e12):
-            np.maximum(err, np.abs(e), out=err)
+        E = T[0, :, None] * T[0, None, :]
+        E += T[1, :, None] * T[1, None, :]
+        E += T[2, :, None] * T[2, None, :]
+        E -= _IDENTITY
+        err = np.abs(E).max(axis=(0, 1))
     # Check: max |R^T R - I| <= tol, then det R > 0.
     bad = ~(err <= tol)  # also catches NaN (non-finite input or overflow)
     if bad.any():
@@ -375,6 +373,7 @@ def _log_block(
             f"R must be a rotation matrix (orthogonal: max |R^T R - I| <= tol={tol:g}); "
             f"got max |R^T R - I| = {err[first]:.3g}" + _at(offset + first, batch)
         )
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = T
     det = r00 * (r11 * r22 - r12 * r21)
     det -= r01 * (r10 * r22 - r12 * r20)
     det += r02 * (r10 * r21 - r11 * r20)
@@ -387,24 +386,20 @@ def _log_block(
         )
 
     # Replace R by its nearest rotation, the polar factor Q = R (R^T R)^(-1/2) = R (I + E)^(-1/2)
-    # = R (I - E/2 + 3 E**2/8 - 5 E**3/16 + ...), to O(|E|**3): r_ij <- r_ij - sum_k r_ik h_kj
-    # with H = E/2 - 3 E**2/8 (symmetric). H is of the size of E, so its rounding is far below
-    # that of R; for an exact rotation up to rounding, H is of the order of eps.
-    e = ((e00, e01, e02), (e01, e11, e12), (e02, e12, e22))
-    h: list[list[FloatArray]] = [[e00] * 3 for _ in range(3)]
-    for i in range(3):
-        for j in range(i, 3):
-            hij = e[i][0] * e[0][j]
-            hij += e[i][1] * e[1][j]
-            hij += e[i][2] * e[2][j]
-            hij *= -0.375
-            hij += 0.5 * e[i][j]
-            h[i][j] = h[j][i] = hij
-    rows = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (
-        tuple(row[j] - (row[0] * h[0][j] + row[1] * h[1][j] + row[2] * h[2][j]) for j in range(3))
-        for row in rows
-    )
+    # = R (I - E/2 + 3 E**2/8 - 5 E**3/16 + ...), to O(|E|**3): Q = R - R H with
+    # H = E/2 - 3 E**2/8 (symmetric). H is of the size of E, so its rounding is far below that
+    # of R; for an exact rotation up to rounding, H is of the order of eps.
+    H = E[:, 0, None] * E[0, None, :]
+    H += E[:, 1, None] * E[1, None, :]
+    H += E[:, 2, None] * E[2, None, :]
+    H *= -0.375
+    E *= 0.5
+    H += E
+    Q = T[:, 0, None] * H[0, None, :]
+    Q += T[:, 1, None] * H[1, None, :]
+    Q += T[:, 2, None] * H[2, None, :]
+    np.subtract(T, Q, out=Q)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = Q
 
     # From here on r_ij are the entries of Q.
     # a = vee((R - R^T)/2) = sin(tau) omega, c = (tr R - 1)/2 = cos(tau), tau = atan2(|a|, c).
