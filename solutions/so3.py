@@ -93,6 +93,9 @@ a rotation vector where an axis was expected).
 """
 
 
+_IDENTITY: FloatArray = np.eye(3)[:, :, None]
+"""The identity as a (3, 3, 1) array: subtracted from the (3, 3, n) entries of ``R^T R``."""
+
 _BLOCK: int = 8192
 """Batches are processed in blocks of this many elements, so that the temporaries stay in the
 CPU cache. Every operation is element-wise, so the results do not depend on it."""
@@ -344,34 +347,33 @@ def exp_so3_axis_angle(
 
 
 def _log_block(
-    R: FloatArray, out: FloatArray, offset: int, batch: tuple[int, ...], tol: float, name: str = "R"
+    R: FloatArray, out: FloatArray, offset: int, batch: tuple[int, ...], tol: float
 ) -> None:
     """``out[:] = log_so3(R)`` for one block of matrices, after checking they are rotations."""
-    r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
-    r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
-    r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
-
-    # Check: max |R^T R - I| <= tol (G[i, j] = column i . column j), then det R > 0.
+    # T[i, j] = R[:, i, j]: each entry contiguous over the block, so that the 3x3 products
+    # below are one call per term (T[k, :, None] * T[k, None, :] is the outer product of row k).
+    T = np.ascontiguousarray(R.transpose(1, 2, 0))
+    # E = R^T R - I, E[i, j] = sum_k R[k, i] R[k, j] - delta_ij (symmetric).
     with np.errstate(over="ignore", invalid="ignore"):
-        err = np.abs(r00 * r00 + r10 * r10 + r20 * r20 - 1.0)
-        np.maximum(err, np.abs(r01 * r01 + r11 * r11 + r21 * r21 - 1.0), out=err)
-        np.maximum(err, np.abs(r02 * r02 + r12 * r12 + r22 * r22 - 1.0), out=err)
-        np.maximum(err, np.abs(r00 * r01 + r10 * r11 + r20 * r21), out=err)
-        np.maximum(err, np.abs(r00 * r02 + r10 * r12 + r20 * r22), out=err)
-        np.maximum(err, np.abs(r01 * r02 + r11 * r12 + r21 * r22), out=err)
+        E = T[0, :, None] * T[0, None, :]
+        E += T[1, :, None] * T[1, None, :]
+        E += T[2, :, None] * T[2, None, :]
+        E -= _IDENTITY
+        err = np.abs(E).max(axis=(0, 1))
+    # Check: max |R^T R - I| <= tol, then det R > 0.
     bad = ~(err <= tol)  # also catches NaN (non-finite input or overflow)
     if bad.any():
         first = int(np.argmax(bad))
         if not np.isfinite(R[first]).all():
             first = int(np.argmax(~np.isfinite(R).all(axis=(1, 2))))
             raise ValueError(
-                f"{name} must have finite entries; found NaN or infinity"
-                + _at(offset + first, batch)
+                "R must have finite entries; found NaN or infinity" + _at(offset + first, batch)
             )
         raise ValueError(
-            f"{name} must be a rotation matrix (orthogonal: max |R^T R - I| <= tol={tol:g}); "
+            f"R must be a rotation matrix (orthogonal: max |R^T R - I| <= tol={tol:g}); "
             f"got max |R^T R - I| = {err[first]:.3g}" + _at(offset + first, batch)
         )
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = T
     det = r00 * (r11 * r22 - r12 * r21)
     det -= r01 * (r10 * r22 - r12 * r20)
     det += r02 * (r10 * r21 - r11 * r20)
@@ -379,10 +381,27 @@ def _log_block(
     if bad.any():
         first = int(np.argmax(bad))
         raise ValueError(
-            f"{name} must be a rotation matrix (det = +1); got det = {det[first]:.6g}, "
+            f"R must be a rotation matrix (det = +1); got det = {det[first]:.6g}, "
             "a reflection" + _at(offset + first, batch)
         )
 
+    # Replace R by its nearest rotation, the polar factor Q = R (R^T R)^(-1/2) = R (I + E)^(-1/2)
+    # = R (I - E/2 + 3 E**2/8 - 5 E**3/16 + ...), to O(|E|**3): Q = R - R H with
+    # H = E/2 - 3 E**2/8 (symmetric). H is of the size of E, so its rounding is far below that
+    # of R; for an exact rotation up to rounding, H is of the order of eps.
+    H = E[:, 0, None] * E[0, None, :]
+    H += E[:, 1, None] * E[1, None, :]
+    H += E[:, 2, None] * E[2, None, :]
+    H *= -0.375
+    E *= 0.5
+    H += E
+    Q = T[:, 0, None] * H[0, None, :]
+    Q += T[:, 1, None] * H[1, None, :]
+    Q += T[:, 2, None] * H[2, None, :]
+    np.subtract(T, Q, out=Q)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = Q
+
+    # From here on r_ij are the entries of Q.
     # a = vee((R - R^T)/2) = sin(tau) omega, c = (tr R - 1)/2 = cos(tau), tau = atan2(|a|, c).
     a0 = r21 - r12
     a0 *= 0.5
@@ -462,9 +481,13 @@ def log_so3(R: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
       makes ``a . omega > 0``. At ``tau = pi`` exactly (``a . omega = 0``, both ``+-pi omega``
       are logarithms) the sign makes the first nonzero component of ``omega`` positive.
 
-    A matrix with rounding noise gets, to first order, the logarithm of the nearest rotation;
-    a trace slightly above 3 or below -1 is fine. ``R`` must have ``max |R^T R - I| <= tol`` and
-    ``det R > 0``, else ValueError. Shape ``(..., 3, 3) -> (..., 3)``.
+    A matrix that is a rotation only up to rounding or noise gets the logarithm of its nearest
+    rotation, the orthogonal polar factor ``Q = R (R^T R)^(-1/2)``: the formulas above are applied
+    to ``R (I - E/2 + 3 E**2/8)``, ``E = R^T R - I``, which is ``Q`` up to about
+    ``5/16 |E|_2**3`` (below 1e-17 for ``max |E| <= 1e-6``), the first terms of
+    ``(I + E)^(-1/2)``. A trace slightly above 3 or below -1 is fine. ``R`` must have
+    ``max |R^T R - I| <= tol`` and ``det R > 0``, else ValueError.
+    Shape ``(..., 3, 3) -> (..., 3)``.
     """
     R = _as_real_array(R, "R", (3, 3))
     batch = R.shape[:-2]
