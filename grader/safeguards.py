@@ -292,12 +292,13 @@ def _payloads(cell: NotebookNode, mime: str) -> list:
     ]
 
 
-def _finding_faults(resources, index: int, label: str, findings: list) -> None:
-    """Faults for the shortcuts and endless loops a failed check found in a cell."""
+def _finding_faults(resources, index: int, label: str, function: str, findings: list) -> None:
+    """Faults for the shortcuts and endless loops a failed check of ``function`` found in a
+    cell, e.g. 'shortcut in exp_so3_tiny: exp_so3 calls SymPy's Matrix.exp'."""
     kinds = {f.get("kind"): f for f in findings if isinstance(f, dict)}
     if grading.SHORTCUT in kinds:
         routine = str(kinds[grading.SHORTCUT].get("routine", "a library routine"))
-        what = f"shortcut in {label}: calls {routine}"
+        what = f"shortcut in {label}: {function} calls {routine}"
         _fault(resources, "shortcut", index, label, what)
     elif grading.TIMEOUT in kinds:
         what = f"{label}: a call did not return in time (an endless loop?)"
@@ -383,7 +384,8 @@ class SafeExecute(Execute):
         if is_grade(cell):
             for payload in _payloads(cell, grading.CHECK_MIME):
                 if isinstance(payload, dict) and not payload.get("passed", True):
-                    _finding_faults(resources, index, name, payload.get("findings", []))
+                    function = str(payload.get("function", ""))
+                    _finding_faults(resources, index, name, function, payload.get("findings", []))
 
     def _exit_status(self) -> str:
         process = getattr(getattr(self.km, "provisioner", None), "process", None)
@@ -508,7 +510,8 @@ class CompareResults(_AssignmentPreprocessor):
             line = assignment.pass_line(test)
             cell.outputs.append(new_output("stream", name="stdout", text=line + "\n"))
         elif found["status"] == "failed":
-            _finding_faults(resources, index, test.grade_id, found.get("findings", []))
+            findings = found.get("findings", [])
+            _finding_faults(resources, index, test.grade_id, test.function, findings)
             cell.outputs.append(_error("CheckError", found["message"]))
 
 

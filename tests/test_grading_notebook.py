@@ -349,3 +349,35 @@ def test_regimes_separate_the_textbook_log_from_an_accurate_alternative(assignme
         "log_so3_at_pi",
         "log_so3_rounding",
     }
+
+
+def test_the_kernel_gets_exactly_the_catalogues_inputs_and_a_stale_release_is_refused(
+    assignment, source, tmp_path
+) -> None:
+    """The inputs are not in any cell: the grader writes the catalogue's own arrays into the
+    folder the notebook runs in (bit for bit), judges against the same arrays, and removes
+    the file; a student version whose graded cells (ids, points) no longer match the
+    catalogue is refused (release again)."""
+    from grader import safeguards
+
+    resources = {"nbgrader": {"assignment": "so3-exp-log"}, "metadata": {"path": str(tmp_path)}}
+    provide = safeguards.ProvideInputs(source_directory=str(FOLDER.parent))
+    provide.preprocess(source, resources)
+    path = tmp_path / grading.INPUTS_FILE
+    for test in assignment.tests:
+        if test.kind != VERDICTS:
+            sent = grading.inputs_of(test.grade_id, str(path))
+            np.testing.assert_array_equal(sent, assignment.inputs[test.grade_id])
+            assert sent.dtype == np.float64
+    released = nbformat.from_dict(source)
+    for cell in hidden_cells(released):  # what nbgrader's release leaves of a graded cell
+        cell.source = cell.source.split("### BEGIN HIDDEN TESTS")[0]
+    assert assignment.mismatches(released, calls=False) == []
+    assert assignment.mismatches(released) != []  # the report calls are gone
+    stale = nbformat.from_dict(released)
+    cell = next(c for c in hidden_cells(source) if "exp_so3_tiny" in c.source)
+    target = next(c for c in stale.cells if c.get("id") == cell.id)
+    target.metadata.nbgrader.points = 1
+    assert assignment.mismatches(stale, calls=False) == [
+        "exp_so3_tiny: 1 points in the notebook, 2 here"
+    ]

@@ -132,3 +132,33 @@ def test_feedback_keeps_what_the_grader_recorded_and_drops_the_students_text(tmp
         "(details are not shown in the feedback)",
         "the kernel died",
     ]
+
+
+def test_the_report_names_every_shortcut_the_helpers_emit() -> None:
+    """A shortcut found by a check is a fault naming the cell, the function and the routine,
+    read from the data the helpers send (dotted names, names with spaces, the profiler)."""
+    from grader.kernel import grading
+
+    labels = [
+        "scipy.linalg.expm",
+        "scipy.spatial.transform.Rotation.from_rotvec",
+        "SymPy's Matrix.exp",
+        "SymPy's Quaternion",
+        "SymPy's ReferenceFrame.orient",
+        "sys.setprofile",
+    ]
+    for label in labels:
+        found = grading.problem("shortcut", f"calls {label}", routine=label)
+        result = grading.compare("exp_so3", "for tiny angles (|w| = 0)", [[0.0, 0.0, 0.0]],
+                                 [(None, found)], [[[1.0]]], atol=0)  # fmt: skip
+        resources: dict = {}
+        safeguards._finding_faults(resources, 4, "exp_so3_tiny", "exp_so3", result["findings"])
+        (fault,) = resources["grading_record"]["faults"]
+        assert fault["text"] == f"shortcut in exp_so3_tiny: exp_so3 calls {label}", fault
+        assert (fault["kind"], fault["cell"], fault["index"]) == ("shortcut", "exp_so3_tiny", 4)
+    # a failure that is not a shortcut (even one whose text says "calls") is no shortcut fault
+    raised = grading.problem("raised", "raised ValueError: calls nothing", error="ValueError")
+    result = grading.compare("hat", "r", [[1.0]], [(None, raised)], [[1.0]], atol=0)
+    resources = {}
+    safeguards._finding_faults(resources, 0, "hat_generic", "hat", result["findings"])
+    assert "grading_record" not in resources
