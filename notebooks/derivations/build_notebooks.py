@@ -42,7 +42,8 @@ For $a \in \mathbb{R}^3$ the *hat map* gives the $3 \times 3$ matrix $[a]_\times
 $[a]_\times b = a \times b$ for every $b \in \mathbb{R}^3$. This notebook checks, with SymPy
 and for a general (not necessarily unit) vector $a$, the three facts the derivation of
 Rodrigues' formula rests on: that matrix really is the cross product, it is skew-symmetric,
-and its square and cube obey the Lemma. Each claim is closed by an `assert` that fails if
+and its square and cube obey the Lemma. It then checks how the hat map and the exponential
+behave under a change of coordinates by a rotation $Q$, which the logarithm chapter uses. Each claim is closed by an `assert` that fails if
 the claim is false, so the notebook runs to the end only if every claim holds.
 
 As in the lecture, components are written with superscripts, $a = (a^1, a^2, a^3)$, so
@@ -165,6 +166,152 @@ and $[a]_\times^2 a = 0$.
         r"""
 assert sp.expand(A.T * A - (a_norm2 * sp.eye(3) - a * a.T)) == sp.zeros(3, 3)
 assert sp.expand(A**2 * a) == sp.zeros(3, 1)
+""",
+    ),
+    md(
+        "conjugation-text",
+        r"""
+## The hat map under a change of coordinates
+
+**Lemma.** For $Q \in SO(3)$ and $a \in \mathbb{R}^3$, and for every orthogonal $Q$ and square $A$,
+
+$$
+Q\,[a]_\times Q^\top = [Qa]_\times, \qquad Q\, e^{A} Q^\top = e^{QAQ^\top} .
+$$ (eq-d01-conjugation)
+
+A general rotation is built from a quaternion $q = (q_0, q_1, q_2, q_3) \ne 0$: with
+$\lvert q\rvert^2 = q_0^2 + q_1^2 + q_2^2 + q_3^2$,
+
+$$
+Q = \frac{1}{\lvert q\rvert^2}\begin{bmatrix}
+q_0^2 + q_1^2 - q_2^2 - q_3^2 & 2(q_1q_2 - q_0q_3) & 2(q_1q_3 + q_0q_2) \\
+2(q_1q_2 + q_0q_3) & q_0^2 - q_1^2 + q_2^2 - q_3^2 & 2(q_2q_3 - q_0q_1) \\
+2(q_1q_3 - q_0q_2) & 2(q_2q_3 + q_0q_1) & q_0^2 - q_1^2 - q_2^2 + q_3^2
+\end{bmatrix} .
+$$
+
+Every rotation is of this form (the unit quaternions cover SO(3)). SymPy checks first that this
+$Q$ is a rotation for all $q \ne 0$ ($Q^\top Q = QQ^\top = I$ and $\det Q = 1$, as identities of
+rational functions), then the first identity with $a^1, a^2, a^3$ free. The second fails for a
+reflection: with $Q = -I$ the left side is $[a]_\times$ and the right side $-[a]_\times$.
+""",
+    ),
+    code(
+        "quaternion-rotation",
+        r"""
+q0, q1, q2, q3 = sp.symbols("q_0 q_1 q_2 q_3", real=True)
+q_norm2 = q0**2 + q1**2 + q2**2 + q3**2  # |q|^2
+M = sp.Matrix(
+    [
+        [q0**2 + q1**2 - q2**2 - q3**2, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
+        [2 * (q1 * q2 + q0 * q3), q0**2 - q1**2 + q2**2 - q3**2, 2 * (q2 * q3 - q0 * q1)],
+        [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0**2 - q1**2 - q2**2 + q3**2],
+    ]
+)
+Q = M / q_norm2
+
+
+def hat(x):
+    return sp.Matrix([[0, -x[2], x[1]], [x[2], 0, -x[0]], [-x[1], x[0], 0]])
+
+
+def cancel_matrix(X):
+    # every entry as one reduced fraction; zero only if the entry is identically zero
+    return X.applyfunc(sp.cancel)
+
+
+assert cancel_matrix(Q.T * Q - sp.eye(3)) == sp.zeros(3, 3)
+assert cancel_matrix(Q * Q.T - sp.eye(3)) == sp.zeros(3, 3)
+assert sp.cancel(Q.det() - 1) == 0
+""",
+    ),
+    code(
+        "hat-conjugation",
+        r"""
+hat_conjugation = Q * A * Q.T - hat(Q * a)
+assert cancel_matrix(hat_conjugation) == sp.zeros(3, 3)
+assert hat(a) == A
+reflection = -sp.eye(3)
+assert sp.expand(reflection * A * reflection.T - hat(reflection * a)) != sp.zeros(3, 3)
+""",
+    ),
+    md(
+        "exp-conjugation-text",
+        r"""
+The exponential identity follows from $(QAQ^\top)^n = QA^nQ^\top$ term by term in the series.
+That holds for $n = 0$ ($QQ^\top = I$, checked above) and, by induction, because of the step
+$(QAQ^\top)(QBQ^\top) = Q(AB)Q^\top$ for all square $A$, $B$ (take $B = A^n$). SymPy checks the
+step for $3 \times 3$ matrices $A$, $B$ with all 18 entries free and the general $Q$ above.
+With $Q = M/\lvert q\rvert^2$ and multiplied by $\lvert q\rvert^8$ it is an identity of
+polynomial matrices, $(MAM^\top)(MBM^\top) = \lvert q\rvert^4\, M(AB)M^\top$; it is multiplied out over the polynomial ring
+$\mathbb{Q}[q, A, B]$ (SymPy's `DomainMatrix`, much faster than `expand` here). The step needs
+$Q^\top Q = I$: with $M$ in place of $M^\top$ in the middle it fails. A third check computes
+the powers directly: $(QAQ^\top)^k = QA^kQ^\top$ for $k = 1, 2$ with $A$ general.
+""",
+    ),
+    code(
+        "exp-conjugation",
+        r"""
+from sympy.polys.matrices import DomainMatrix
+
+X = sp.Matrix(3, 3, sp.symbols("x_1:4(1:4)"))  # A, 9 free entries
+Y = sp.Matrix(3, 3, sp.symbols("y_1:4(1:4)"))  # B, 9 free entries
+ring = sp.QQ[(q0, q1, q2, q3, *X, *Y)]
+
+
+def over_ring(matrix):
+    return DomainMatrix.from_Matrix(matrix).convert_to(ring)
+
+
+Md, Xd, Yd = over_ring(M), over_ring(X), over_ring(Y)
+q_norm2_ring = ring.from_sympy(q_norm2)
+step_lhs = (Md * Xd * Md.transpose()) * (Md * Yd * Md.transpose())  # |q|^8 (Q A Q^T)(Q B Q^T)
+step_rhs = Md * (Xd * Yd) * Md.transpose() * q_norm2_ring**2  # |q|^8 Q (A B) Q^T
+assert (step_lhs - step_rhs).is_zero_matrix
+not_orthogonal = (Md * Xd * Md) * (Md * Yd * Md.transpose())  # M^T replaced by M
+assert not (not_orthogonal - step_rhs).is_zero_matrix
+
+conjugated = Md * Xd * Md.transpose()  # |q|^4 Q A Q^T
+power, conjugated_power = over_ring(sp.eye(3)), over_ring(sp.eye(3))
+for k in range(1, 3):  # (M A M^T)^k = |q|^(4k-4) M A^k M^T, i.e. (Q A Q^T)^k = Q A^k Q^T
+    power, conjugated_power = power * Xd, conjugated_power * conjugated
+    assert (conjugated_power - Md * power * Md.transpose() * q_norm2_ring ** (2 * k - 2)).is_zero_matrix
+""",
+    ),
+    md(
+        "axis-rotation-text",
+        r"""
+## A rotation about any axis, from a rotation about $e_3$
+
+The proof that every rotation is an exponential (the Proposition in the chapter on the
+logarithm) uses the Lemma with $a = e_3 = (0, 0, 1)$: if $u = Qe_3$ is the third column of
+$Q \in SO(3)$, then
+
+$$
+Q \begin{bmatrix} \cos\varphi & -\sin\varphi & 0 \\ \sin\varphi & \cos\varphi & 0 \\ 0 & 0 & 1 \end{bmatrix} Q^\top
+= Q \exp([e_3]_\times\varphi)\, Q^\top = \exp([u]_\times \varphi) .
+$$ (eq-d01-axis-rotation)
+
+SymPy checks that the block matrix is Rodrigues' formula $I + \sin\varphi\, E + (1 - \cos\varphi) E^2$
+for $E = [e_3]_\times$, that $u$ is a unit vector, and that conjugating by the general $Q$ gives
+Rodrigues' formula for the axis $u$.
+""",
+    ),
+    code(
+        "axis-rotation",
+        r"""
+phi = sp.Symbol("varphi", real=True)
+e3 = sp.Matrix([0, 0, 1])
+E = hat(e3)
+block = sp.Matrix([[sp.cos(phi), -sp.sin(phi), 0], [sp.sin(phi), sp.cos(phi), 0], [0, 0, 1]])
+rodrigues_e3 = sp.eye(3) + sp.sin(phi) * E + (1 - sp.cos(phi)) * E**2
+assert sp.simplify(block - rodrigues_e3) == sp.zeros(3, 3)
+
+u = Q * e3
+assert sp.cancel((u.T * u)[0, 0] - 1) == 0
+U = hat(u)
+rodrigues_u = sp.eye(3) + sp.sin(phi) * U + (1 - sp.cos(phi)) * U**2
+assert cancel_matrix(Q * block * Q.T - rodrigues_u) == sp.zeros(3, 3)
 """,
     ),
 ]
