@@ -1102,7 +1102,7 @@ is skew-symmetric only up to rounding, averaging each pair of entries is a good 
 PART_EXP = """\
 ## 2. The exponential: Rodrigues' formula
 
-Read the chapter {rod}, including its section "A non-unit axis". For $w = \\omega\\tau$,
+Read the chapter {rod}, including its section "A vector of any length". For $w = \\omega\\tau$,
 
 $$
 \\exp([w]_\\times) = I + \\sin\\tau\\, W + (1 - \\cos\\tau)\\, W^2, \\qquad W = [\\omega]_\\times.

@@ -192,8 +192,10 @@ $$
 
 Every rotation is of this form (the unit quaternions cover SO(3)). SymPy checks first that this
 $Q$ is a rotation for all $q \ne 0$ ($Q^\top Q = QQ^\top = I$ and $\det Q = 1$, as identities of
-rational functions), then the first identity with $a^1, a^2, a^3$ free. The second fails for a
-reflection: with $Q = -I$ the left side is $[a]_\times$ and the right side $-[a]_\times$.
+rational functions), then the first identity with $a^1, a^2, a^3$ free, and the step of its
+proof, $Q(x \times y) = (Qx) \times (Qy)$ through $\det[Qx\ Qy\ Qz] = \det Q \det[x\ y\ z]$.
+The first identity fails for a reflection: with $Q = -I$ the left side is $[a]_\times$ and the
+right side $-[a]_\times$.
 """,
     ),
     code(
@@ -233,6 +235,12 @@ assert cancel_matrix(hat_conjugation) == sp.zeros(3, 3)
 assert hat(a) == A
 reflection = -sp.eye(3)
 assert sp.expand(reflection * A * reflection.T - hat(reflection * a)) != sp.zeros(3, 3)
+
+# the step of the proof: Q (x cross y) = (Q x) cross (Q y), via det[Qx Qy Qz] = det Q det[x y z]
+x, y, z = (sp.Matrix(sp.symbols(f"{name}^1:4", real=True)) for name in "xyz")
+assert cancel_matrix(Q * x.cross(y) - (Q * x).cross(Q * y)) == sp.zeros(3, 1)
+triple = sp.Matrix.hstack(Q * x, Q * y, Q * z).det() - Q.det() * sp.Matrix.hstack(x, y, z).det()
+assert sp.cancel(triple) == 0
 """,
     ),
     md(
@@ -529,7 +537,7 @@ $$
 e^{W\tau} = I + s_\tau W + v_\tau W^2, \qquad s_\tau = \sin\tau,\ v_\tau = 1 - \cos\tau .
 $$ (eq-d03-rodrigues)
 
-It then derives the version for an axis that is not unit, and measures numerically how fast
+It then derives the version for a vector of any length, and measures numerically how fast
 the truncated series converges.
 """,
     ),
@@ -684,29 +692,31 @@ assert R.subs(tau, 0) == I3
     md(
         "general-text",
         r"""
-## An axis that is not unit
+## A vector of any length
 
-Now let $a \in \mathbb{R}^3$ be any nonzero vector (the lecture's aside calls it $\omega$
-without $\lVert\omega\rVert = 1$), $A = [a]_\times$, and $\nu = \lVert a \rVert$. The Lemma gives
+Now let $a \in \mathbb{R}^3$ be any nonzero vector (the lecture's aside uses a non-unit
+"$\omega$" here; in this course $\omega$ is always a unit axis), $A = [a]_\times$,
+$\nu = \lVert a \rVert$, and $t$ a real parameter (a time; the angle turned is $\nu t$).
+The Lemma gives
 $A^3 = -\nu^2 A$, so multiplication by $A$ acts on coefficients as
 $(\alpha, \beta, \gamma) \mapsto (0, \alpha - \nu^2\gamma, \beta)$, and the partial sums become
 
 $$
-\sum_{n=0}^{N} \frac{(A\tau)^n}{n!} = I + \Big(\sum_{2k+1 \le N} \frac{(-\nu^2)^k \tau^{2k+1}}{(2k+1)!}\Big) A
-+ \Big(\sum_{1 \le k,\ 2k \le N} \frac{(-\nu^2)^{k-1} \tau^{2k}}{(2k)!}\Big) A^2 ,
+\sum_{n=0}^{N} \frac{(At)^n}{n!} = I + \Big(\sum_{2k+1 \le N} \frac{(-\nu^2)^k t^{2k+1}}{(2k+1)!}\Big) A
++ \Big(\sum_{1 \le k,\ 2k \le N} \frac{(-\nu^2)^{k-1} t^{2k}}{(2k)!}\Big) A^2 ,
 $$
 
-whose coefficients are the Taylor polynomials of $\sin(\nu\tau)/\nu$ and $(1 - \cos(\nu\tau))/\nu^2$.
+whose coefficients are the Taylor polynomials of $\sin(\nu t)/\nu$ and $(1 - \cos(\nu t))/\nu^2$.
 So
 
 $$
-e^{[a]_\times \tau} = I + \frac{\sin(\lVert a\rVert\tau)}{\lVert a\rVert}\, [a]_\times
-+ \frac{1 - \cos(\lVert a\rVert\tau)}{\lVert a\rVert^2}\, [a]_\times^2 .
+e^{[a]_\times t} = I + \frac{\sin(\lVert a\rVert t)}{\lVert a\rVert}\, [a]_\times
++ \frac{1 - \cos(\lVert a\rVert t)}{\lVert a\rVert^2}\, [a]_\times^2 .
 $$ (eq-d03-rodrigues-general)
 
-With $a = \omega\tau$ and $\tau = 1$ this is the formula for a rotation vector. Below: the
+With $a = w = \omega\tau$ and $t = 1$ this is the formula for a rotation vector. Below: the
 coefficient polynomials are checked against `series` for $N \le 20$, and the closed form is
-checked against the series of the matrix exponential itself, $\sum_{n \le 12} (A\tau)^n / n!$
+checked against the series of the matrix exponential itself, $\sum_{n \le 12} (At)^n / n!$
 computed by matrix multiplication with $a^1, a^2, a^3$ free.
 """,
     ),
@@ -714,14 +724,15 @@ computed by matrix multiplication with $a^1, a^2, a^3$ free.
         "general-coefficients",
         r"""
 nu = sp.Symbol("nu", positive=True)  # nu = ||a||
+t = sp.Symbol("t", real=True)
 
 
 def general_coefficients(N):
-    # (p_N, q_N, r_N) with sum_{n<=N} (A tau)^n / n! = p_N I + q_N A + r_N A^2
+    # (p_N, q_N, r_N) with sum_{n<=N} (A t)^n / n! = p_N I + q_N A + r_N A^2
     p = q = r = sp.Integer(0)
     alpha, beta, gamma = 1, 0, 0
     for n in range(N + 1):
-        term = tau**n / sp.factorial(n)
+        term = t**n / sp.factorial(n)
         p, q, r = p + alpha * term, q + beta * term, r + gamma * term
         alpha, beta, gamma = 0, alpha - nu**2 * gamma, beta
     return sp.expand(p), sp.expand(q), sp.expand(r)
@@ -730,8 +741,8 @@ def general_coefficients(N):
 for N in range(0, 21):
     p, q, r = general_coefficients(N)
     assert p == 1, N
-    q_series = sp.series(sp.sin(nu * tau) / nu, tau, 0, N + 1).removeO()
-    r_series = sp.series((1 - sp.cos(nu * tau)) / nu**2, tau, 0, N + 1).removeO()
+    q_series = sp.series(sp.sin(nu * t) / nu, t, 0, N + 1).removeO()
+    r_series = sp.series((1 - sp.cos(nu * t)) / nu**2, t, 0, N + 1).removeO()
     assert sp.expand(q - q_series) == 0, N
     assert sp.expand(r - r_series) == 0, N
 """,
@@ -746,10 +757,10 @@ matrix_series = sp.zeros(3, 3)
 term = sp.eye(3)
 for n in range(N + 1):
     matrix_series += term
-    term = sp.expand(term * A * tau / (n + 1))
+    term = sp.expand(term * A * t / (n + 1))
 
-closed_form_q = sp.series(sp.sin(nu * tau) / nu, tau, 0, N + 1).removeO()
-closed_form_r = sp.series((1 - sp.cos(nu * tau)) / nu**2, tau, 0, N + 1).removeO()
+closed_form_q = sp.series(sp.sin(nu * t) / nu, t, 0, N + 1).removeO()
+closed_form_r = sp.series((1 - sp.cos(nu * t)) / nu**2, t, 0, N + 1).removeO()
 norm_a = sp.sqrt(a1**2 + a2**2 + a3**2)
 closed_form = I3 + closed_form_q.subs(nu, norm_a) * A + closed_form_r.subs(nu, norm_a) * A**2
 assert sp.expand(matrix_series - closed_form) == ZERO
