@@ -1,0 +1,166 @@
+# Every display formula of book/*.md and the checks that verify it (tests/test_formula_checks.py).
+# An entry names its formula by `label` (the `(eq-...)` after the closing $$, or `:label:` of
+# {math}) or, for a formula without a label, by `formula`: a piece of its LaTeX (single-quoted,
+# backslashes as in the page) found in exactly one display formula of the page.
+# `checks` lists one or more of
+#   'notebook: <derivation notebook>#<code cell id>'   (notebooks/derivations/, via build_notebooks.py)
+#   'page: <page>#<tag>'                                 (a code cell of book/<page>.md with :tags: [<tag>])
+#   'test: tests/<file>.py::<test function>'
+# and the named notebook or page cell must contain an assert that fails if the formula is wrong.
+
+imu-example.md:
+  - label: eq-imu-kinematics
+    checks: ['page: imu-example#check-imu-kinematics']
+  - label: eq-imu-frame-change
+    checks:
+      - 'page: imu-example#check-imu-kinematics'
+      - 'notebook: 01-hat-map-and-lemma#hat-conjugation'
+  - label: eq-imu-body
+    checks:
+      - 'page: imu-example#check-imu-integrators'
+      - 'page: imu-example#check-imu-kinematics'
+  - label: eq-imu-spatial
+    checks:
+      - 'page: imu-example#check-imu-kinematics'
+      - 'page: imu-example#check-imu-frames'
+  - label: eq-euler-rates
+    checks: ['page: imu-example#check-imu-integrators']
+  - label: eq-first-order-gram
+    checks: ['page: imu-example#check-imu-integrators']
+  - label: eq-first-order-drift
+    checks: ['page: imu-example#check-imu-integrators']
+
+lie-groups.md:
+  - label: eq-exp-ln
+    checks: ['page: lie-groups#check-lie-exp-ln']
+  - formula: '\exp\begin{bmatrix} [w]_\times & v \\ 0 & 0 \end{bmatrix}'
+    checks: ['page: lie-groups#check-lie-exp-ln']
+  - formula: '\exp\begin{bmatrix} 0 & -\theta & v_1'
+    checks: ['page: lie-groups#check-lie-exp-ln']
+
+logarithm.md:
+  - label: eq-rotation-about-u
+    checks:
+      - 'notebook: 01-hat-map-and-lemma#axis-rotation'
+      - 'notebook: 01-hat-map-and-lemma#hat-conjugation'
+      - 'notebook: 01-hat-map-and-lemma#exp-conjugation'
+  - formula: '\operatorname{tr} R = 3 - 2 v_\tau = 1 + 2 c_\tau'
+    checks:
+      - 'notebook: 05-logarithm#trace-skew'
+      - 'notebook: 05-logarithm#log-exp-identity'
+      - 'page: logarithm#check-log-formulas'
+  - formula: 'r_{32} - r_{23} = 2\omega^1 s_\tau'
+    checks:
+      - 'notebook: 05-logarithm#trace-skew'
+      - 'page: logarithm#check-log-formulas'
+  - formula: '\omega = \frac{1}{2 s_\tau}'
+    checks: ['notebook: 05-logarithm#log-exp-identity']
+  - formula: '\omega\omega^\top = \frac{R + I}{2}'
+    checks:
+      - 'notebook: 05-logarithm#angle-pi'
+      - 'page: logarithm#check-log-formulas'
+  - formula: '\exp\big([\omega]_\times(\tau + 2\pi n)\big)'
+    checks:
+      - 'page: logarithm#check-branches'
+      - 'notebook: 05-logarithm#branch'
+  - formula: '\tau = \operatorname{atan2}'
+    checks: ['page: logarithm#check-log-formulas']
+
+matrix-exponential.md:
+  - label: eq-lti
+    checks: ['page: matrix-exponential#check-matrix-exponential']
+  - label: eq-lti-solution
+    checks: ['page: matrix-exponential#check-matrix-exponential']
+  - label: eq-expm-series
+    checks: ['page: matrix-exponential#check-matrix-exponential']
+  - label: eq-oscillator
+    checks: ['page: matrix-exponential#check-matrix-exponential']
+
+representations.md:
+  - label: eq-gimbal-lock
+    checks: ['page: representations#check-gimbal-lock']
+  - label: eq-geodesic
+    checks: ['page: representations#check-geodesic']
+
+rodrigues.md:
+  - formula: '\frac{1}{n!} \big([\omega]_\times \tau\big)^n'
+    checks:
+      - 'notebook: 03-rodrigues-from-series#partial-sums'
+      - 'notebook: 03-rodrigues-from-series#numeric-convergence'
+  - formula: 'W^2 = \omega\omega^\top - I, \qquad W^3 = -W'
+    checks:
+      - 'notebook: 02-w-power-pattern#w2-not-minus-identity'
+      - 'notebook: 02-w-power-pattern#w3'
+  - label: eq-w-powers
+    checks: ['notebook: 02-w-power-pattern#pattern']
+  - formula: 'e^{W\tau} &= I + W\tau + W^2\frac{\tau^2}{2!}'
+    checks:
+      - 'notebook: 03-rodrigues-from-series#partial-sums'
+      - 'notebook: 03-rodrigues-from-series#taylor'
+  - label: eq-rodrigues
+    checks:
+      - 'notebook: 03-rodrigues-from-series#taylor'
+      - 'notebook: 03-rodrigues-from-series#ode-check'
+  - label: eq-rodrigues-matrix
+    checks: ['notebook: 04-exp-is-a-rotation#expanded-forms']
+  - label: eq-rodrigues-nonunit
+    checks:
+      - 'notebook: 03-rodrigues-from-series#general-coefficients'
+      - 'notebook: 03-rodrigues-from-series#general-matrix-series'
+  - label: eq-rodrigues-rotvec
+    checks: ['notebook: 03-rodrigues-from-series#general-matrix-series']
+  - label: eq-small-angle
+    checks:
+      - 'notebook: 06-small-angle-series#series'
+      - 'page: rodrigues#check-small-angle'
+  - formula: '\big(e^{A}\big)^\top e^{A} = e^{-A} e^{A} = I'
+    checks: ['notebook: 04-exp-is-a-rotation#orthogonal']
+  - label: eq-det-exp-trace
+    checks: ['page: rodrigues#check-det-exp-trace']
+  - label: eq-det-exp-skew
+    checks:
+      - 'notebook: 04-exp-is-a-rotation#orthogonal'
+      - 'page: rodrigues#check-det-exp-trace'
+
+so3.md:
+  - label: eq-point-velocity
+    checks: ['page: so3#check-point-motion']
+  - label: eq-point-solution
+    checks: ['page: so3#check-point-motion']
+  - label: eq-hat
+    checks: ['notebook: 01-hat-map-and-lemma#cross-product']
+  - label: eq-lemma-hat-powers
+    checks:
+      - 'notebook: 01-hat-map-and-lemma#lemma-square'
+      - 'notebook: 01-hat-map-and-lemma#lemma-cube'
+  - label: eq-triple-product
+    checks:
+      - 'notebook: 01-hat-map-and-lemma#cross-product'
+      - 'notebook: 01-hat-map-and-lemma#lemma-square'
+  - label: eq-lemma-cube-proof
+    checks: ['notebook: 01-hat-map-and-lemma#lemma-cube']
+  - label: eq-hat-conjugation
+    checks:
+      - 'notebook: 01-hat-map-and-lemma#hat-conjugation'
+      - 'page: so3#check-point-motion'
+  - label: eq-exp-conjugation
+    checks: ['notebook: 01-hat-map-and-lemma#exp-conjugation']
+  - label: eq-cross-rotated
+    checks: ['notebook: 01-hat-map-and-lemma#hat-conjugation']
+  - label: eq-hat-conjugation-proof
+    checks:
+      - 'notebook: 01-hat-map-and-lemma#hat-conjugation'
+      - 'page: so3#check-point-motion'
+  - label: eq-exp-conjugation-proof
+    checks: ['notebook: 01-hat-map-and-lemma#exp-conjugation']
+
+summary.md:
+  - formula: 'e^{[\omega]_\times \tau} = I + s_\tau\, W + v_\tau\, W^2 \in SO(3)'
+    checks:
+      - 'notebook: 03-rodrigues-from-series#ode-check'
+      - 'notebook: 04-exp-is-a-rotation#orthogonal'
+  - formula: '\begin{cases}'
+    checks:
+      - 'notebook: 05-logarithm#trace-skew'
+      - 'notebook: 05-logarithm#angle-pi'
+      - 'notebook: 05-logarithm#log-exp-identity'
