@@ -39,6 +39,14 @@ lie-groups.md:
     checks: ['page: lie-groups#check-lie-exp-ln']
 
 logarithm.md:
+  - label: eq-log-symmetric-part
+    checks:
+      - 'notebook: 05-logarithm#symmetric-part'
+      - 'page: logarithm#check-near-pi-axis'
+  - label: eq-log-r-plus-i
+    checks:
+      - 'notebook: 05-logarithm#symmetric-part'
+      - 'page: logarithm#check-near-pi-axis'
   - label: eq-rotation-about-u
     checks:
       - 'notebook: 01-hat-map-and-lemma#axis-rotation'
@@ -164,3 +172,31 @@ summary.md:
       - 'notebook: 05-logarithm#trace-skew'
       - 'notebook: 05-logarithm#angle-pi'
       - 'notebook: 05-logarithm#log-exp-identity'
+
+exercises.md:
+  - formula: 'W^2 = \omega\omega^\top - I ,'
+    checks: ['page: exercises#check-exercises-1-2']
+  - formula: '\exp([w]_\times)\, w = \sum_{n=0}^{\infty}'
+    checks: ['page: exercises#check-exercises-1-2']
+  - formula: '\begin{bmatrix} 1 & -a \\ a & 1 \end{bmatrix}'
+    checks: ['page: exercises#check-exercises-3-4']
+  - formula: 'R_k &= R_z(k\alpha)'
+    checks: ['page: exercises#check-exercises-3-4']
+  - formula: 'R = I + W + W^2 = W + \omega\omega^\top,'
+    checks: ['page: exercises#check-exercises-5-6']
+  - formula: 'W = \frac{1}{\sqrt3}\begin{bmatrix}'
+    checks: ['page: exercises#check-exercises-5-6']
+  - formula: 'R = \frac13\begin{bmatrix}'
+    checks: ['page: exercises#check-exercises-5-6']
+  - formula: 'R_a = \frac19\begin{bmatrix}'
+    checks: ['page: exercises#check-exercises-5-6']
+  - formula: '\omega = \frac{1}{2}\begin{bmatrix} r_{32} - r_{23}'
+    checks: ['page: exercises#check-exercises-5-6']
+  - formula: '\frac{R_b + I}{2} = \frac19'
+    checks: ['page: exercises#check-exercises-5-6']
+  - formula: 'R_z(\psi)\,R_y(\tfrac{\pi}{2})\,R_x(\phi)'
+    checks: ['page: exercises#check-exercise-7']
+  - formula: 'R^\top\frac{\partial R}{\partial\psi}'
+    checks: ['page: exercises#check-exercise-7']
+  - formula: '-\sin\theta & 0 & 1'
+    checks: ['page: exercises#check-exercise-7']
