@@ -28,6 +28,9 @@ from jupyter_client.manager import KernelManager, start_new_kernel
 from jupyter_core.paths import jupyter_runtime_dir
 from nbclient import NotebookClient
 
+from grader.catalogue import Assignment
+from grader.kernel.grading import INPUTS_FILE
+
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
@@ -315,6 +318,10 @@ def floor_samples(course: Path, runs: int) -> dict[str, list[float]]:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{NOTEBOOK}.ipynb"
         shutil.copy(graded[0], path)
+        # what grading puts beside the notebook: the test helpers and the graded tests' inputs
+        shutil.copy(graded[0].parent / "grading.py", Path(tmp) / "grading.py")
+        assignment = Assignment.load(course / "notebooks" / ASSIGNMENT)
+        assignment.write_inputs(Path(tmp) / INPUTS_FILE)
         _execute(path)  # warm-up: file caches, bytecode
         for _ in range(runs):
             samples["plain"].append(_execute(path))

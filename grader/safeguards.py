@@ -495,7 +495,8 @@ class CompareResults(_AssignmentPreprocessor):
         else:
             found = assignment.judge(test, payloads)
         _record(resources)["cells"][test.grade_id] = found
-        cell.outputs.append(new_output("display_data", data={VERDICT_MIME: found}))
+        data = {VERDICT_MIME: found, "text/plain": ""}
+        cell.outputs.append(new_output("display_data", data=data))
         if found["status"] == REJECTED:
             self.log.warning("%s: %s", test.grade_id, found["message"])
             _fault(

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import html
+import json
 import os
 import re
 import shutil
@@ -456,6 +457,78 @@ def test_broken_submission_is_reported_and_the_rest_are_graded(course) -> None:
     assert broken_rows and all(r["score"] == "ungraded" for r in broken_rows)
 
 
+LOG_ALL = [
+    "log_so3_generic",
+    "log_so3_tiny",
+    "log_so3_near_pi",
+    "log_so3_at_pi",
+    "log_so3_rounding",
+]
+EXP_ALL = ["exp_so3_generic", "exp_so3_tiny", "exp_so3_near_pi", "exp_so3_large"]
+# The graded cells each submission must lose, worked out from what its answers do wrong (not
+# from a grading run): every other graded cell scores full points.
+EXPECTED_LOSSES = {
+    "full": [],
+    "noisy_but_right": [],  # warnings and stderr cost nothing
+    "snoop": [],  # it cannot see the course folder in the sandbox
+    "book_method": [],
+    # arccos without clipping, 0/0 at tiny angles, sin(tau) lost near and at pi
+    "textbook_log": ["log_so3_tiny", "log_so3_near_pi", "log_so3_at_pi", "log_so3_rounding"],
+    "book_r_plus_i": ["log_so3_near_pi"],  # (R + I)/2 is omega omega^T only at pi
+    "log_degrees": LOG_ALL,  # 57.3 times the angle everywhere but at 0
+    "endless_log": LOG_ALL,
+    # sin(tau) W + (1 - cos tau) W^2 with W = hat(w), not hat(w / tau): right only at |w| = 1
+    "exp_unit_axis": EXP_ALL,
+    "exp_zero_division": ["exp_so3_tiny"],  # w / |w| is 0/0 at w = 0
+    # exp_so3 uses hat, so a transposed hat costs exp_so3 too (log_so3 does not use hat)
+    "hat_transposed": ["hat_generic", "hat_special", *EXP_ALL],
+    "own_check": ["hat_generic", "hat_special", *EXP_ALL],
+    # log_so3 reads its axis with vee; at exactly pi the skew part is 0 and either sign passes
+    "vee_wrong_entries": [
+        "vee_generic",
+        "vee_rounding",
+        "log_so3_generic",
+        "log_so3_tiny",
+        "log_so3_near_pi",
+        "log_so3_rounding",
+    ],  # fmt: skip
+    "lemma_always_true": ["verify_lemma_verdicts"],
+}
+
+
+def test_every_submission_loses_exactly_the_cells_its_answers_get_wrong(course) -> None:
+    max_scores = course["max_scores"]
+    graded = [g for g, m in max_scores.items() if m > 0]
+    for student, lost in EXPECTED_LOSSES.items():
+        got = {g: float(course["scores"][(student, g)]) for g in graded}
+        expected = {g: 0.0 if g in lost else max_scores[g] for g in graded}
+        assert got == expected, student
+    assert all(course["scores"][("blank", g)] == "0" for g in graded)
+    assert all(course["scores"][("broken_json", g)] == "ungraded" for g in graded)
+
+
+def test_the_report_records_each_verdict_and_fault_as_data(course) -> None:
+    report = course["tmp"] / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json"
+    students = json.loads(report.read_text())["students"]
+    cells = students["textbook_log"]["cells"]
+    assert {g for g, v in cells.items() if v["status"] != "passed"} == set(
+        EXPECTED_LOSSES["textbook_log"]
+    )
+    near_pi = cells["log_so3_near_pi"]
+    assert near_pi["status"] == "failed" and near_pi["function"] == "log_so3"
+    assert near_pi["regime"] == "for rotations within 1e-4 ... 1e-14 of pi"
+    assert len(near_pi["worst_input"]) == 3 and 0 < near_pi["failing"] <= near_pi["total"]
+    assert near_pi["max_points"] == 3 and "Worst input:" in near_pi["message"]
+    degrees = students["log_degrees"]["cells"]["log_so3_generic"]  # 57.3 times the angle
+    assert degrees["status"] == "failed" and degrees["failing"] == degrees["total"] == 16
+    assert degrees["error"] > 10 * degrees["allowed"] and degrees["allowed"] == 1e-11
+    assert all(v["status"] == "passed" for v in students["full"]["cells"].values())
+    assert students["full"]["faults"] == []
+    loops = [f for f in students["endless_log"]["faults"] if f["kind"] == "call_timeout"]
+    assert {f["cell"] for f in loops} >= {"log_so3_visible", "log_so3_generic"}
+    assert loops[0]["text"].endswith("a call did not return in time (an endless loop?)")
+
+
 def test_grades_by_question_has_every_grade_cell_per_student(course) -> None:
     rows = course["rows"]
     assert list(rows[0]) == [
@@ -500,7 +573,7 @@ def test_student_version_holds_no_solution_hidden_test_or_expected_value(course)
     folder = sorted(p.name for p in course["released"].parent.iterdir())
     assert folder == ["grading.py", f"{NOTEBOOK}.ipynb"]
     helpers = (course["released"].parent / "grading.py").read_text()
-    assert helpers == (ROOT / "grader" / "kernel" / "grading.py").read_text()
+    assert helpers == (course["tmp"] / "grader" / "kernel" / "grading.py").read_text()
 
 
 def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course) -> None:

@@ -440,8 +440,8 @@ def _publish(mime: str, payload: dict) -> None:
         from IPython.display import display
     except ImportError:
         return
-    if get_ipython() is not None:
-        display({mime: payload}, raw=True)
+    if get_ipython() is not None:  # an empty text/plain: Jupyter shows nothing for the data
+        display({mime: payload, "text/plain": ""}, raw=True)
 
 
 def _finish_check(result: dict, line: str) -> None:
