@@ -160,10 +160,14 @@ def package_dirs() -> list[Path]:
         for pattern in ("lib/python3*/site-packages", "lib/python3*/dist-packages"):
             found += sorted(root.glob(pattern))
         found += sorted(root.glob("lib/python3/dist-packages"))
+    # A folder reached through a symbolic link (a virtual environment that is a link, as in a
+    # second working tree) is mounted at both paths: both must be listed, or the stubs would
+    # cover one path only and the package would stay importable through the other.
     unique: list[Path] = []
     for folder in found:
-        if folder.is_dir() and folder.resolve() not in unique:
-            unique.append(folder.resolve())
+        for path in (folder.resolve(), folder.absolute()):
+            if path.is_dir() and path not in unique:
+                unique.append(path)
     return unique
 
 
