@@ -130,8 +130,15 @@ class Course:
             print(f"release of {assignment} failed: {error}", file=sys.stderr)
             return 1
         mismatches = catalogue.mismatches(notebook)
+        helpers = source / "grading.py"
+        engine = GRADER / "kernel" / "grading.py"
+        if not helpers.is_file() or helpers.read_bytes() != engine.read_bytes():
+            mismatches.append(
+                f"{helpers} must be the course's test helpers, a link to {engine} "
+                "(ln -s ../../grader/kernel/grading.py grading.py in the assignment folder)"
+            )
         if mismatches:
-            print(f"release of {assignment} failed: the notebook and catalogue.toml disagree:",
+            print(f"release of {assignment} failed (the notebook, catalogue.toml, grading.py):",
                   *mismatches, sep="\n  ", file=sys.stderr)  # fmt: skip
             return 1
         result = self.api.generate_assignment(assignment, force=True, create=True)

@@ -663,3 +663,20 @@ def test_grading_without_the_sandbox_gives_the_same_scores(course, tmp_path) -> 
         plain = {(r["student"], r["grade_id"]): r["score"] for r in csv.DictReader(handle)}
     expected = {key: score for key, score in course["scores"].items() if key[0] in students}
     assert plain == expected
+
+
+def test_release_refuses_a_notebook_that_disagrees_with_its_catalogue(tmp_path) -> None:
+    copy_course(tmp_path)
+    catalogue = tmp_path / "notebooks" / ASSIGNMENT / "catalogue.toml"
+    text = catalogue.read_text()
+    catalogue.write_text(
+        text.replace(
+            'points = 3\ngenerator = "rotations"', 'points = 5\ngenerator = "rotations"', 1
+        )
+    )
+    (tmp_path / "notebooks" / ASSIGNMENT / "grading.py").write_text("# not the helpers\n")
+    result = run("-m", "grader.course", "release", cwd=tmp_path, check=False)
+    assert result.returncode == 1
+    assert "log_so3_generic: 3 points in the notebook, 5 here" in result.stderr, result.stderr
+    assert "must be the course's test helpers" in result.stderr
+    assert not (tmp_path / "grader" / "release" / ASSIGNMENT).exists()
