@@ -375,7 +375,7 @@ def parallel_autograde(n: int, processes: int, workdir: Path) -> Parallel:
             for k in range(processes)
         ],
         course / "grader",
-        _env(),
+        {**_env(), "PYTHONPATH": str(course)},  # the copy's grader package, for its config
     )
     errors = sum(r.returncode != 0 for r in results)
     errors += sum((r.stdout + r.stderr).count("database is locked") for r in results)
