@@ -3,7 +3,7 @@
 # {math}) or, for a formula without a label, by `formula`: a piece of its LaTeX (single-quoted,
 # backslashes as in the page) found in exactly one display formula of the page.
 # `checks` lists one or more of
-#   'notebook: <derivation notebook>#<code cell id>'   (notebooks/derivations/, via build_notebooks.py)
+#   'notebook: <derivation notebook>#<cell name>'   (notebooks/derivations/<name>.md, a code cell's first tag)
 #   'page: <page>#<tag>'                                 (a code cell of book/<page>.md with :tags: [<tag>])
 #   'test: tests/<file>.py::<test function>'
 # and the named notebook or page cell must contain an assert that fails if the formula is wrong.

@@ -20,6 +20,8 @@ from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+import jupytext
+import nbformat
 import pytest
 import yaml
 from playwright.sync_api import sync_playwright
@@ -220,14 +222,41 @@ def test_build_contains_every_page_and_no_exercise() -> None:
     for page in PAGES:
         assert (HTML / "book" / f"{page}.html").is_file(), f"{page}.html was not built"
     for name in DERIVATIONS:
-        if (ROOT / "notebooks" / "derivations" / f"{name}.ipynb").is_file():
-            built = HTML / "notebooks" / "derivations" / f"{name}.html"
-            assert built.is_file(), f"derivation notebook {name} is not in the book"
+        assert (ROOT / "notebooks" / "derivations" / f"{name}.md").is_file(), name
+        built = HTML / "notebooks" / "derivations" / f"{name}.html"
+        assert built.is_file(), f"derivation notebook {name} is not in the book"
     leaked = [p for p in HTML.rglob("*") if "so3_exp_log" in p.name or "so3-exp-log" in p.name]
     assert not leaked, f"the exercise is in the built book: {leaked}"
     assert (HTML / "_static" / "mathjax" / "tex-chtml.js").is_file()
     fonts = list((HTML / "_static" / "mathjax" / "output" / "chtml" / "fonts").rglob("*.woff"))
     assert fonts, "MathJax fonts are not served locally"
+
+
+@pytest.mark.parametrize("name", DERIVATIONS)
+def test_derivation_notebook_ran_clean_in_the_build(name: str) -> None:
+    """The book build executed the derivation notebook from its current text, every cell ran,
+    no cell failed, and the reader can download it as an .ipynb (with its outputs).
+
+    The build is the one execution of the true notebooks per run (make test builds the book
+    first); the build itself fails on an error (execute.allow_errors is false)."""
+    if not (HTML / "index.html").is_file():
+        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
+    source = jupytext.read(ROOT / "notebooks" / "derivations" / f"{name}.md", fmt="md:myst")
+    executed_path = ROOT / "_build" / "jupyter_execute" / "notebooks" / "derivations"
+    executed = nbformat.read(executed_path / f"{name}.ipynb", as_version=4)
+    code = [c for c in executed.cells if c.cell_type == "code"]
+    assert [c.source for c in code] == [c.source for c in source.cells if c.cell_type == "code"], (
+        f"the build executed an older {name}: rebuild the book"
+    )
+    assert code and all(c.execution_count is not None for c in code), "a cell did not run"
+    errors = [o for c in code for o in c.outputs if o.output_type == "error"]
+    assert errors == [], f"{name} failed in the build"
+    download = HTML / "_sources" / "notebooks" / "derivations" / f"{name}.ipynb"
+    assert download.is_file(), f"no .ipynb download of {name}"
+    offered = nbformat.read(download, as_version=4)
+    assert [c.source for c in offered.cells if c.cell_type == "code"] == [c.source for c in code]
+    page = (HTML / "notebooks" / "derivations" / f"{name}.html").read_text()
+    assert f"_sources/notebooks/derivations/{name}.ipynb" in page, "the page offers no .ipynb"
 
 
 def test_every_built_file_is_free_of_solutions() -> None:

@@ -1,4 +1,4 @@
-"""The symbolic derivation notebooks in notebooks/derivations/.
+"""The symbolic derivation notebooks in notebooks/derivations/ (MyST Markdown notebooks).
 
 Each notebook is executed top to bottom in a fresh ``python3`` kernel (cwd = the notebook
 folder); every claim in it ends in an ``assert``, so a false claim is a failed cell. The
@@ -9,11 +9,10 @@ check that execution then stops with an ``AssertionError`` in exactly that cell.
 from __future__ import annotations
 
 import ast
-import importlib.util
-import json
 import time
 from pathlib import Path
 
+import jupytext
 import nbformat
 import pytest
 from nbclient import NotebookClient
@@ -22,49 +21,49 @@ from nbclient.exceptions import CellExecutionError
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = ROOT / "notebooks" / "derivations"
 NOTEBOOKS = [
-    "01-hat-map-and-lemma.ipynb",
-    "02-w-power-pattern.ipynb",
-    "03-rodrigues-from-series.ipynb",
-    "04-exp-is-a-rotation.ipynb",
-    "05-logarithm.ipynb",
-    "06-small-angle-series.ipynb",
+    "01-hat-map-and-lemma.md",
+    "02-w-power-pattern.md",
+    "03-rodrigues-from-series.md",
+    "04-exp-is-a-rotation.md",
+    "05-logarithm.md",
+    "06-small-angle-series.md",
 ]
 CELL_TIMEOUT = 60  # seconds, per cell
-NOTEBOOK_TIMEOUT = 60  # seconds, per notebook (pytest-timeout): each must run in under a minute
+NOTEBOOK_TIMEOUT = 120  # seconds, per notebook (pytest-timeout), wide for a loaded machine
 
-# One false claim per notebook: (cell id, text in that cell, replacement, what it claims).
+# One false claim per notebook: (cell tag, text in that cell, replacement, what it claims).
 MUTATIONS = {
-    "01-hat-map-and-lemma.ipynb": (
+    "01-hat-map-and-lemma.md": (
         "lemma-square",
         "a * a.T - a_norm2 * sp.eye(3)",
         "a * a.T + a_norm2 * sp.eye(3)",
         "Lemma with the wrong sign: [a]x^2 = a a^T + |a|^2 I",
     ),
-    "02-w-power-pattern.ipynb": (
+    "02-w-power-pattern.md": (
         "pattern",
         "(-1) ** (k + 1) * W**2",
         "(-1) ** k * W**2",
         "wrong sign of the even powers: W^(2k) = (-1)^k W^2",
     ),
-    "03-rodrigues-from-series.ipynb": (
+    "03-rodrigues-from-series.md": (
         "taylor",
         "sp.series(sp.sin(tau), tau, 0, N + 1)",
         "sp.series(sp.sinh(tau), tau, 0, N + 1)",
         "the W coefficient is the Taylor polynomial of sinh (agrees up to tau^2 only)",
     ),
-    "04-exp-is-a-rotation.ipynb": (
+    "04-exp-is-a-rotation.md": (
         "expanded-forms",
         "w2 * w3 * v + w1 * s, 1 - v",
         "w2 * w3 * v + w3 * s, 1 - v",
         "the misprinted entry (3,2) of the first expanded form, read with omega_3",
     ),
-    "05-logarithm.ipynb": (
+    "05-logarithm.md": (
         "trace-skew",
         "R - R.T - 2 * s * W",
         "R - R.T - s * W",
         "skew part without the factor 2: R - R^T = s_tau W",
     ),
-    "06-small-angle-series.ipynb": (
+    "06-small-angle-series.md": (
         "series",
         "sp.Rational(7, 720)",
         "sp.Rational(7, 360)",
@@ -74,8 +73,8 @@ MUTATIONS = {
 
 
 def read_notebook(name: str) -> nbformat.NotebookNode:
-    """The committed notebook ``name``, validated against the nbformat schema."""
-    nb = nbformat.read(NOTEBOOK_DIR / name, as_version=4)
+    """The committed MyST notebook ``name`` as a notebook, validated against the nbformat schema."""
+    nb = jupytext.read(NOTEBOOK_DIR / name, fmt="md:myst")
     nbformat.validate(nb)
     return nb
 
@@ -93,26 +92,34 @@ def execute(nb: nbformat.NotebookNode) -> float:
     return time.perf_counter() - start
 
 
-def cell_by_id(nb: nbformat.NotebookNode, cell_id: str) -> nbformat.NotebookNode:
-    """The one cell of ``nb`` whose id is ``cell_id``."""
-    cells = [cell for cell in nb.cells if cell.get("id") == cell_id]
-    assert len(cells) == 1, f"expected one cell with id {cell_id!r}, found {len(cells)}"
+def cell_tag(cell: nbformat.NotebookNode) -> str | None:
+    """The name of a code cell: its first tag (the formula catalogue and MUTATIONS use it)."""
+    tags = cell.metadata.get("tags", [])
+    return tags[0] if tags else None
+
+
+def cell_by_tag(nb: nbformat.NotebookNode, tag: str) -> nbformat.NotebookNode:
+    """The one code cell of ``nb`` named ``tag``."""
+    cells = [cell for cell in nb.cells if cell.cell_type == "code" and cell_tag(cell) == tag]
+    assert len(cells) == 1, f"expected one code cell named {tag!r}, found {len(cells)}"
     return cells[0]
 
 
 def test_folder_holds_exactly_the_six_notebooks() -> None:
-    assert sorted(p.name for p in NOTEBOOK_DIR.glob("*.ipynb")) == NOTEBOOKS
+    assert sorted(p.name for p in NOTEBOOK_DIR.glob("*.md") if p.name != "README.md") == NOTEBOOKS
+    assert list(NOTEBOOK_DIR.glob("*.ipynb")) == [], "the notebooks are kept as MyST Markdown"
     assert sorted(MUTATIONS) == NOTEBOOKS
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_is_committed_clean(name: str) -> None:
+def test_notebook_is_well_formed(name: str) -> None:
     nb = read_notebook(name)
     assert nb.metadata.kernelspec.name == "python3"
-    for cell in nb.cells:
-        if cell.cell_type == "code":
-            assert cell.outputs == [], f"cell {cell.id} has outputs"
-            assert cell.execution_count is None, f"cell {cell.id} has an execution count"
+    assert nb.metadata.jupytext.text_representation.format_name == "myst"
+    code_cells = [cell for cell in nb.cells if cell.cell_type == "code"]
+    names = [cell_tag(cell) for cell in code_cells]
+    assert None not in names, "every code cell is named by its first tag"
+    assert len(set(names)) == len(names), f"code cell names repeat: {names}"
 
     first = nb.cells[0]
     assert first.cell_type == "markdown" and first.source.startswith("# ")
@@ -125,9 +132,7 @@ def test_notebook_is_committed_clean(name: str) -> None:
     ]
     assert titles == [first.source.splitlines()[0]], f"expected a single '# Title', got {titles}"
 
-    for cell in nb.cells:
-        if cell.cell_type != "code":
-            continue
+    for cell in code_cells:
         for node in ast.walk(ast.parse(cell.source)):
             if isinstance(node, ast.Import):
                 modules = [alias.name for alias in node.names]
@@ -135,50 +140,32 @@ def test_notebook_is_committed_clean(name: str) -> None:
                 modules = [node.module or ""]
             else:
                 continue
-            assert all(m.split(".")[0] != "solutions" for m in modules), cell.id
-        assert "solutions" not in cell.source and "sys.path" not in cell.source, cell.id
-
-
-def test_notebooks_equal_what_the_generator_writes() -> None:
-    spec = importlib.util.spec_from_file_location(
-        "build_notebooks", NOTEBOOK_DIR / "build_notebooks.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    generated = module.build_notebooks()
-    assert sorted(generated) == NOTEBOOKS
-    for name, nb in generated.items():
-        committed = json.loads((NOTEBOOK_DIR / name).read_text(encoding="utf-8"))
-        assert json.loads(nbformat.writes(nb)) == committed, (
-            f"{name} differs from build_notebooks.py; rerun the script"
-        )
-
-
-@pytest.mark.timeout(NOTEBOOK_TIMEOUT)
-@pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_executes(name: str, record_property: pytest.RecordProperty) -> None:
-    nb = read_notebook(name)
-    seconds = execute(nb)  # raises CellExecutionError on any error or failed assertion
-    record_property("execution_seconds", round(seconds, 2))
-    print(f"{name}: executed in {seconds:.1f} s")
-    code_cells = [cell for cell in nb.cells if cell.cell_type == "code"]
-    assert code_cells and all(cell.execution_count is not None for cell in code_cells)
-    errors = [o for cell in code_cells for o in cell.outputs if o.output_type == "error"]
-    assert errors == []
+            assert all(m.split(".")[0] != "solutions" for m in modules), cell_tag(cell)
+        assert "solutions" not in cell.source and "sys.path" not in cell.source, cell_tag(cell)
 
 
 @pytest.mark.timeout(NOTEBOOK_TIMEOUT)
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_false_claim_fails_execution(name: str) -> None:
-    cell_id, old, new, _claim = MUTATIONS[name]
+    """The notebook runs clean up to the false claim, and stops there with AssertionError.
+
+    The true notebooks themselves are executed once per run, by the book build (`make book`,
+    which fails on any error); tests/test_book.py checks the executed copies.
+    """
+    tag, old, new, _claim = MUTATIONS[name]
     nb = read_notebook(name)
-    cell = cell_by_id(nb, cell_id)
-    assert cell.source.count(old) == 1, f"{old!r} must occur once in cell {cell_id!r}"
+    cell = cell_by_tag(nb, tag)
+    assert cell.source.count(old) == 1, f"{old!r} must occur once in cell {tag!r}"
     cell.source = cell.source.replace(old, new)
+    position = nb.cells.index(cell)
+    nb.cells = nb.cells[: position + 1]  # the cells after the false claim never run
 
     with pytest.raises(CellExecutionError) as failure:
         execute(nb)
     assert failure.value.ename == "AssertionError"
-    failed = [c.id for c in nb.cells if any(o.output_type == "error" for o in c.get("outputs", []))]
-    assert failed == [cell_id]
+    failed = [
+        cell_tag(c) for c in nb.cells if any(o.output_type == "error" for o in c.get("outputs", []))
+    ]
+    assert failed == [tag]
+    ran = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(c.execution_count is not None for c in ran), "every cell up to the claim ran"

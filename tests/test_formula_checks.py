@@ -12,7 +12,8 @@ A formula is named by its label (``$$ ... $$ (eq-name)``, ``:label:`` of ``{math
 has none, by ``formula``: a piece of its LaTeX that occurs in exactly one display formula of the
 page. A check is written as
 
-- ``notebook: <name>#<cell id>``: a code cell of ``notebooks/derivations/<name>.ipynb``;
+- ``notebook: <name>#<cell name>``: a code cell of ``notebooks/derivations/<name>.md``,
+  named by its first tag;
 - ``page: <page>#<tag>``: a code cell of ``book/<page>.md`` carrying the tag ``<tag>``;
 - ``test: tests/<file>.py::<function>``: a test function;
 
@@ -22,11 +23,11 @@ and the notebook or page cell must contain an ``assert``.
 from __future__ import annotations
 
 import ast
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import jupytext
 import pytest
 import yaml
 
@@ -162,15 +163,15 @@ def page_cell_tags(text: str) -> dict[str, list[str]]:
 
 
 def notebook_cells(name: str) -> dict[str, str]:
-    """{cell id: source} of the code cells of a derivation notebook."""
-    path = NOTEBOOKS / f"{name}.ipynb"
+    """{cell name (first tag): source} of the code cells of a derivation notebook."""
+    path = NOTEBOOKS / f"{name}.md"
     if not path.is_file():
         return {}
-    nb = json.loads(path.read_text())
+    nb = jupytext.read(path, fmt="md:myst")
     return {
-        cell["id"]: "".join(cell["source"])
-        for cell in nb["cells"]
-        if cell["cell_type"] == "code" and "id" in cell
+        cell.metadata["tags"][0]: cell.source
+        for cell in nb.cells
+        if cell.cell_type == "code" and cell.metadata.get("tags")
     }
 
 
@@ -186,9 +187,9 @@ def check_problem(check: str) -> str | None:
         name, _, cell_id = target.partition("#")
         cells = notebook_cells(name)
         if not cells:
-            return f"no derivation notebook {name}.ipynb"
+            return f"no derivation notebook {name}.md"
         if cell_id not in cells:
-            return f"no code cell {cell_id!r} in {name}.ipynb"
+            return f"no code cell named {cell_id!r} in {name}.md"
         return None if has_assert(cells[cell_id]) else f"cell {cell_id!r} asserts nothing"
     if kind == "page":
         page, _, tag = target.partition("#")
