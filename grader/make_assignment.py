@@ -60,7 +60,8 @@ def unpack(text: str) -> np.ndarray:
 HELPERS_HEAD = """\
 \"\"\"Grading helpers (read-only). They call your functions and compare what they return; they
 contain no solution and no expected value of a graded test. Each call of one of your functions
-may take at most CALL_TIME_LIMIT seconds. Warnings and text printed to stderr inside your
+may compute for at most CALL_TIME_LIMIT seconds of CPU time (and, waiting included, at most
+CALL_WALL_FACTOR times as long on the clock). Warnings and text printed to stderr inside your
 functions are captured here, so they cannot fail a test by themselves (NaN, an exception or a
 wrong number does). A call that uses a library routine doing the job of the exercise (SciPy's
 expm/logm, scipy.spatial.transform's Rotation, mpmath's expm/logm, SymPy's Matrix.exp/log,
@@ -78,6 +79,7 @@ import signal
 import sys
 import textwrap
 import threading
+import time
 import types
 import warnings
 import zlib
@@ -85,7 +87,8 @@ import zlib
 import numpy as np
 import sympy as sp
 
-CALL_TIME_LIMIT = 2.0  # seconds per call of one of your functions
+CALL_TIME_LIMIT = 2.0  # seconds of CPU time per call of one of your functions
+CALL_WALL_FACTOR = 10  # a call that waits ends after this many times its CPU limit on the clock
 """
 
 HELPERS_TAIL = '''
@@ -98,11 +101,11 @@ class CheckError(AssertionError):
 
 
 class _CallTimeout(BaseException):
-    """Raised by the alarm signal inside a call that takes too long."""
+    """Raised inside a call that takes too long: args[0] is "cpu" or "wall"."""
 
 
 def _raise_timeout(signum, frame):
-    raise _CallTimeout()
+    raise _CallTimeout("cpu" if signum == signal.SIGPROF else "wall")
 
 
 def unpack(text):
@@ -113,17 +116,30 @@ def unpack(text):
 
 @contextlib.contextmanager
 def _time_limit(seconds):
-    """Raise _CallTimeout after the given seconds (no limit where there is no SIGALRM)."""
-    if not hasattr(signal, "setitimer"):  # Windows: the limit is nbgrader's cell timeout
+    """Raise _CallTimeout("cpu") after the given seconds of this process's CPU time
+    (ITIMER_PROF: the same on a busy machine as on an idle one), or _CallTimeout("wall") after
+    CALL_WALL_FACTOR times as long on the clock (ITIMER_REAL: a call that waits). Timers that
+    were running before are put back with what is left of them. No limit where there is no
+    setitimer (Windows: nbgrader's cell timeout is the limit)."""
+    if not hasattr(signal, "setitimer"):
         yield
         return
-    previous = signal.signal(signal.SIGALRM, _raise_timeout)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    clocks = (
+        (signal.ITIMER_PROF, signal.SIGPROF, seconds, time.process_time),
+        (signal.ITIMER_REAL, signal.SIGALRM, seconds * CALL_WALL_FACTOR, time.monotonic),
+    )
+    saved = []
     try:
+        for timer, signum, limit, clock in clocks:
+            handler = signal.signal(signum, _raise_timeout)
+            saved.append((timer, signum, handler, clock(), clock, signal.setitimer(timer, limit)))
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        for timer, signum, handler, start, clock, (left, interval) in reversed(saved):
+            signal.setitimer(timer, 0)
+            signal.signal(signum, handler)
+            if left > 0:  # a timer that ran before this call: what is left of it
+                signal.setitimer(timer, max(left - (clock() - start), 1e-3), interval)
 
 
 class _Shortcut(BaseException):
@@ -259,8 +275,11 @@ def _guarded(func, arg, seconds, watched=None, quiet=False):
             warnings.simplefilter("always")
             with out, _time_limit(seconds), watch:
                 value = func(arg)
-    except _CallTimeout:
-        return None, f"did not return within {seconds:g} s (an endless loop?)"
+    except _CallTimeout as timeout:
+        if timeout.args == ("wall",):
+            wall = seconds * CALL_WALL_FACTOR
+            return None, f"did not return within {wall:g} s on the clock (is it waiting?)"
+        return None, f"did not return within {seconds:g} s of CPU time (an endless loop?)"
     except _Shortcut:
         pass  # reported below
     except Exception as error:  # the student's exception is the finding, not a crash

@@ -362,6 +362,60 @@ def test_check_stops_an_endless_loop_and_ignores_warnings(helpers) -> None:
     assert stderr.getvalue() == ""
 
 
+def test_the_call_limit_counts_cpu_time_and_waiting_has_a_wider_limit(helpers) -> None:
+    """A call that waits 0.6 s computes almost nothing: it passes a 0.3 s CPU limit (a busy
+    machine stretches the clock, not the CPU time). A call that waits for ever ends at the
+    clock limit, CALL_WALL_FACTOR times the CPU limit, with its own message."""
+    check, error = helpers["check"], helpers["CheckError"]
+    assert helpers["CALL_WALL_FACTOR"] == 10
+
+    def waits(x):
+        time.sleep(0.6)
+        return 2 * x
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        check("f", "r", waits, [[1.0]], [[2.0]], atol=0)
+
+    def sleeps_for_ever(x):
+        while True:
+            time.sleep(0.05)
+
+    start = time.monotonic()
+    with pytest.raises(error, match=r"did not return within 3 s on the clock \(is it waiting"):
+        check("f", "r", sleeps_for_ever, [[1.0]] * 3, [[1.0]] * 3, atol=0)
+    assert 2.9 < time.monotonic() - start < 60  # the clock limit, once (it stops at the first)
+
+    def computes_for_ever(x):
+        while True:
+            pass
+
+    before = time.process_time()
+    with pytest.raises(error, match=r"did not return within 0.3 s of CPU time \(an endless"):
+        check("f", "r", computes_for_ever, [[1.0]], [[1.0]], atol=0)
+    assert 0.2 < time.process_time() - before < 3  # (the timer counts in clock ticks)
+
+
+def test_the_call_limit_puts_back_a_timer_that_was_running(helpers) -> None:
+    """An outer clock timer (pytest-timeout's, a course tool's) survives a limited call, with
+    what is left of it; the call's own timers are off afterwards."""
+    import signal
+
+    fired = []
+    previous = signal.signal(signal.SIGALRM, lambda *_: fired.append(True))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 30.0)
+        with contextlib.redirect_stdout(io.StringIO()):
+            helpers["check"]("f", "r", lambda x: x, [[1.0]], [[1.0]], atol=0)
+        left, _interval = signal.getitimer(signal.ITIMER_REAL)
+        assert 25 < left <= 30
+        assert signal.getitimer(signal.ITIMER_PROF) == (0.0, 0.0)
+        assert signal.getsignal(signal.SIGALRM) is not helpers["_raise_timeout"]
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert fired == []
+
+
 def test_check_error_renders_without_source_lines(helpers) -> None:
     failure = helpers["CheckError"]("log_so3: message")
     assert failure._render_traceback_() == ["CheckError: log_so3: message"]
