@@ -8,7 +8,7 @@ course root is the repository root, so paths below are relative to it. Environme
 - ``SO3_KERNEL_NAME``: Jupyter kernel that runs the submissions while grading (default: the
   kernel named in the source notebook, ``python3``). A sandboxed kernel is plugged in here, or by
   setting ``Execute.kernel_manager_class`` / ``KernelManager`` options below.
-- ``SO3_CELL_TIMEOUT``: seconds one cell may run while grading (default 60).
+- ``SO3_CELL_TIMEOUT``: seconds (on the clock) one cell may run while grading (default 60).
 - ``SO3_SANDBOX``: every submission runs in the sandboxed kernel of ``sandbox/`` unless this is
   ``0`` (for debugging only: then student code runs with the grader's rights).
 - ``SO3_MAX_OUTPUT``: characters of output kept per cell while grading (default 100000).
@@ -62,12 +62,18 @@ c.CourseDirectory.db_url = os.environ.get(
 # copied into the student version.
 c.CourseDirectory.ignore = [".ipynb_checkpoints", "*.pyc", "__pycache__", "feedback", "*.md"]
 
-# Grading: a cell that runs longer than this is interrupted (its cell scores 0, the rest of the
-# notebook still runs). Each call of a student function has its own, shorter limit inside the
-# test cells (CALL_TIME_LIMIT in the notebook's grading helpers).
+# Grading limits (grader/README.md, "Limits", says why each is what it is). A cell that runs
+# longer than this on the clock is interrupted (it scores 0, the rest of the notebook still
+# runs): a backstop, far above what an honest cell takes on a busy machine. What stands for
+# "too much computation" is CPU time, the same on a busy machine as on an idle one: each call
+# of a student function inside the test cells (CALL_TIME_LIMIT of the grading helpers) and the
+# kernel as a whole (the sandbox's RLIMIT_CPU).
 c.Execute.timeout = int(os.environ.get("SO3_CELL_TIMEOUT", "60"))
 c.Execute.interrupt_on_timeout = True
 c.Execute.startup_timeout = 120
+# After a cell's reply, how long its last outputs may take to arrive (nbclient's default, 4 s,
+# is short enough for a busy machine to miss; nbgrader then treats the kernel as unresponsive).
+c.Execute.iopub_timeout = 30
 if os.environ.get("SO3_KERNEL_NAME"):
     c.Execute.kernel_name = os.environ["SO3_KERNEL_NAME"]
 
@@ -97,8 +103,13 @@ c.Autograde.autograde_preprocessors = [
     CheckCellMetadata,
 ]
 c.RestoreCells.release_directory = str(ROOT / "grader" / "release")
-c.SafeExecute.max_output_bytes = int(os.environ.get("SO3_MAX_OUTPUT", "100000"))
+MAX_OUTPUT = int(os.environ.get("SO3_MAX_OUTPUT", "100000"))
+c.SafeExecute.max_output_bytes = MAX_OUTPUT
 c.LimitOutput.max_lines = 1000
+# The sandboxed kernel itself drops what a cell prints beyond 10 times that, before it is sent
+# (grader/sandbox/kernel_startup.py): printing a lot then costs little time, and the grading
+# process still sees more than its own cap, so it cuts and reports exactly as before.
+os.environ["GRADER_SANDBOX_OUTPUT_CHARS"] = str(10 * MAX_OUTPUT)
 
 # Feedback shows the student's code and the messages of the tests, never the hidden tests
 # (nbgrader's default feedback keeps them): strip them before the HTML is written.

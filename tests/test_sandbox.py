@@ -333,6 +333,67 @@ def test_cpu_limit_ends_an_infinite_loop(
     assert not Path(f"/proc/{pid}").exists()
 
 
+OUTPUT_CAP = 50_000
+LOUD = """import sys
+from IPython.display import display
+for _ in range(100):
+    print("x" * 999_999)  # 100 MB in all
+    sys.stderr.write("e" * 10_000)
+for _ in range(50):
+    display({"text/plain": "d" * 100_000}, raw=True)
+"y" * 10_000_000
+"""
+
+
+def test_the_kernel_drops_output_beyond_its_cap_before_sending_it(
+    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A cell that prints 100 MB, writes to stderr, displays 5 MB and ends in a 10 MB value:
+    the grading process receives the first OUTPUT_CAP characters (stream, display and result
+    output counted together, as safeguards.SafeExecute counts them) and one notice; the next
+    cell has its own allowance."""
+    monkeypatch.setenv("GRADER_SANDBOX_OUTPUT_CHARS", str(OUTPUT_CAP))
+    session = Kernel(sandbox_config, tmp_path)
+    with session.client.setup_kernel():
+        cell = nbformat.v4.new_code_cell(LOUD)
+        session.nb.cells.append(cell)
+        session.client.execute_cell(cell, 0)
+        kinds = [o.output_type for o in cell.outputs]
+        assert "error" not in kinds, cell.outputs
+        sizes = [
+            len(o.text) if o.output_type == "stream" else len(o.data["text/plain"])
+            for o in cell.outputs
+        ]
+        text = "".join(o.get("text", "") for o in cell.outputs)
+        notice = f"[output cut in the kernel: more than {OUTPUT_CAP} characters in this cell]"
+        assert text.count(notice) == 1
+        assert OUTPUT_CAP <= sum(sizes) <= OUTPUT_CAP + len(notice) + 2
+        assert "display_data" not in kinds and "execute_result" not in kinds
+        out, error = session.run("print('z' * 20_000)\n'w' * 20_000")
+        assert (out, error) == ("z" * 20_000 + "\n", None)
+        result = session.nb.cells[-1].outputs[-1]
+        assert result.output_type == "execute_result"
+        assert result.data["text/plain"] == repr("w" * 20_000)
+
+
+def test_a_virtual_environment_behind_a_link_is_one_mount(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A virtual environment reached through a symbolic link (a worktree's .venv) is mounted
+    once, at its real path, with the link beside it: the stubs over hidden packages, bound at
+    the real path, cover what the kernel imports through the link."""
+    launch = _launch_module()
+    real = Path(sys.prefix).resolve()
+    link = tmp_path / "link" / ".venv"
+    link.parent.mkdir()
+    link.symlink_to(real)
+    monkeypatch.setattr(sys, "prefix", str(link))
+    args = launch._python_binds(set())
+    assert args[-3:] == ["--symlink", str(real), str(link)]
+    assert args.count(str(link)) == 1  # no bind mount of its own
+    assert args[args.index(str(real)) - 1] == "--ro-bind"
+
+
 def test_cell_timeout_interrupts_and_the_kernel_goes_on(
     sandbox_config: Config, tmp_path: Path
 ) -> None:

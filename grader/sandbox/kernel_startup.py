@@ -11,6 +11,13 @@
 # afterwards, so they are freed: code in the kernel cannot get them back by changing the grading
 # helpers, only by running the library's source again.
 #
+# It also caps the output a cell sends: after GRADER_SANDBOX_OUTPUT_CHARS characters of stream,
+# display and result output in one cell (counted as the grading process counts them), the rest
+# is dropped here, in the kernel, before it is sent: printing a lot then costs the kernel little
+# time, and the grading process receives at most that much per cell. The grading process keeps
+# its own, smaller cap (safeguards.SafeExecute); code that removes this one only makes its own
+# grading slower.
+#
 # If anything here fails, the kernel exits (status 3) instead of running without the block.
 # Nothing is left in the user namespace.
 #
@@ -87,8 +94,72 @@ def _grader_sandbox_block_shortcuts() -> None:
     gc.collect()
 
 
+def _grader_sandbox_cap_output() -> None:
+    import os
+
+    from ipykernel.displayhook import ZMQShellDisplayHook
+    from ipykernel.iostream import OutStream
+    from ipykernel.zmqshell import ZMQDisplayPublisher
+
+    limit = int(os.environ.get("GRADER_SANDBOX_OUTPUT_CHARS") or 1_000_000)
+    if limit <= 0:
+        raise ValueError(f"GRADER_SANDBOX_OUTPUT_CHARS must be positive, got {limit}")
+    notice = f"\n[output cut in the kernel: more than {limit} characters in this cell]\n"
+    state = {"cell": None, "chars": 0, "noted": False}
+
+    def admit(parent, size):
+        # Of an output of `size` characters, how many the current cell (the request that the
+        # output answers) may still send, and whether the notice goes with it (once per cell).
+        cell = (parent or {}).get("msg_id")
+        if cell != state["cell"]:
+            state.update(cell=cell, chars=0, noted=False)
+        left = limit - state["chars"]
+        state["chars"] += size
+        if size <= left:
+            return size, False
+        noted, state["noted"] = state["noted"], True
+        return max(left, 0), not noted
+
+    def data_size(data):
+        return sum(len(str(value)) for value in (data or {}).values())
+
+    stream_write = OutStream.write
+    display_publish = ZMQDisplayPublisher.publish
+    result_write = ZMQShellDisplayHook.write_format_data
+
+    def write(self, string):
+        if not isinstance(string, str):
+            return stream_write(self, string)  # its own TypeError
+        keep, note = admit(self.parent_header, len(string))
+        if keep == len(string):
+            return stream_write(self, string)
+        if keep or note:
+            stream_write(self, string[:keep] + (notice if note else ""))
+        return len(string)
+
+    def publish(self, data, *args, **kwargs):
+        size = data_size(data)
+        if admit(self.parent_header, size)[0] == size:
+            return display_publish(self, data, *args, **kwargs)
+        return None
+
+    def write_format_data(self, format_dict, md_dict=None):
+        size = data_size(format_dict)
+        if admit(self.parent_header, size)[0] != size:
+            format_dict = {}  # an empty result is not sent
+        return result_write(self, format_dict, md_dict)
+
+    write.__name__ = write.__qualname__ = "write"
+    publish.__name__ = publish.__qualname__ = "publish"
+    write_format_data.__name__ = write_format_data.__qualname__ = "write_format_data"
+    OutStream.write = write
+    ZMQDisplayPublisher.publish = publish
+    ZMQShellDisplayHook.write_format_data = write_format_data
+
+
 try:
     _grader_sandbox_block_shortcuts()
+    _grader_sandbox_cap_output()
 except BaseException as error:  # never a kernel without the block
     import os
     import sys
@@ -96,4 +167,4 @@ except BaseException as error:  # never a kernel without the block
     print(f"grader sandbox: kernel_startup.py failed: {error!r}", file=sys.stderr, flush=True)
     os._exit(3)
 finally:
-    del _grader_sandbox_block_shortcuts
+    del _grader_sandbox_block_shortcuts, _grader_sandbox_cap_output

@@ -22,6 +22,8 @@ What the kernel gets (see README.md for what this does and does not guarantee):
   folder is never written;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
 - rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core;
+- a cap on the output one cell sends (``kernel_startup.py``; ``GRADER_SANDBOX_OUTPUT_CHARS``):
+  what is beyond it is dropped in the kernel, before it is sent to the grading process;
 - a memory + pids cgroup of its own (v2, or v1), bounding all its processes together;
 - a seccomp filter (``seccomp_filter.py``, compiled by ``/usr/bin/python3`` with Debian's
   ``python3-seccomp``; the kernel does not start without it): no ptrace, mounts, namespaces,
@@ -31,6 +33,7 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_CPU_SECONDS`` [120], ``GRADER_SANDBOX_MEMORY_BYTES`` [2 GiB],
 ``GRADER_SANDBOX_NPROC`` [64], ``GRADER_SANDBOX_FSIZE_BYTES`` [128 MiB],
 ``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
+``GRADER_SANDBOX_OUTPUT_CHARS`` [1000000] (characters of output per cell),
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
 ``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing),
 ``GRADER_SANDBOX_TOTAL_MEMORY_BYTES`` [= GRADER_SANDBOX_MEMORY_BYTES] and
@@ -112,6 +115,7 @@ def limits_from_env() -> dict[str, int]:
         "fsize": _int_env("GRADER_SANDBOX_FSIZE_BYTES", 128 * MIB),
         "tmp": _int_env("GRADER_SANDBOX_TMP_BYTES", 256 * MIB),
         "copy_max": _int_env("GRADER_SANDBOX_COPY_MAX_BYTES", 256 * MIB),
+        "output": _int_env("GRADER_SANDBOX_OUTPUT_CHARS", 1_000_000),
     }
     # The whole kernel (all its processes, its /tmp and /dev/shm) in one cgroup, when possible.
     limits["total"] = _int_env("GRADER_SANDBOX_TOTAL_MEMORY_BYTES", limits["as"])
@@ -474,7 +478,9 @@ def _bind(kind: str, source: str, dest: str, made: set[str]) -> list[str]:
 
 
 def _python_binds(made: set[str]) -> list[str]:
-    """The virtual environment and its base interpreter, read-only, at their own paths."""
+    """The virtual environment and its base interpreter, read-only, at their own paths; a
+    virtual environment reached through a symbolic link gets the link too (one mount, so that
+    the stubs over hidden packages cover both paths)."""
     args: list[str] = []
     seen: list[Path] = []
     for prefix in (Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve()):
@@ -483,7 +489,8 @@ def _python_binds(made: set[str]) -> list[str]:
         seen.append(prefix)
         args += _bind("--ro-bind", str(prefix), str(prefix), made)
     if Path(sys.prefix) != Path(sys.prefix).resolve():
-        args += _bind("--ro-bind", sys.prefix, sys.prefix, made)
+        link = str(Path(sys.prefix).resolve())
+        args += [*_parent_dirs(sys.prefix, made), "--symlink", link, sys.prefix]
     return args
 
 
@@ -580,6 +587,8 @@ def build_command(
         "PYTHONWARNINGS": "ignore:Couldn't bind IOPub Pipe",
         # The kernel's parent is the namespace's init (pid 1): no parent polling, no banner.
         "JPY_PARENT_PID": "1",
+        # Read by kernel_startup.py: characters of output one cell may send.
+        "GRADER_SANDBOX_OUTPUT_CHARS": str(limits["output"]),
     }
     cmd.append("--clearenv")
     for key, value in env.items():
