@@ -8,9 +8,11 @@ import ast
 import importlib.util
 import json
 import os
+import shlex
 import shutil
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import tempfile
@@ -678,48 +680,83 @@ with socket.create_server(("127.0.0.1", 0)) as server, kernel.client.setup_kerne
 """
 
 
+def _readable_copy(dest: Path) -> Path:
+    """What the unprivileged grader reads, copied to ``dest`` with modes anyone may read (the
+    clone itself may sit in a folder only its owner may enter, e.g. under /root or made by
+    ``mktemp -d``): the grading part of the course, this module and its helper, the Makefile."""
+    copy_course(dest, with_solutions=False)
+    (dest / "tests").mkdir()
+    for name in ("test_sandbox.py", "course_copy.py"):
+        shutil.copy(REPO / "tests" / name, dest / "tests" / name)
+    shutil.copy(REPO / "Makefile", dest / "Makefile")
+    for path in [dest, *dest.rglob("*")]:
+        if path.is_dir():
+            path.chmod(0o755)
+        elif not path.is_symlink():
+            path.chmod(0o755 if path.stat().st_mode & stat.S_IXUSR else 0o644)
+    return dest
+
+
+def _closed_ancestor(path: Path) -> Path | None:
+    """The outermost folder above ``path`` that other users may not enter, or None."""
+    for folder in reversed(path.parents):
+        if not folder.stat().st_mode & stat.S_IXOTH:
+            return folder
+    return None
+
+
 def test_unprivileged_grader_runs_the_sandbox() -> None:
-    """The launcher run by an ordinary user: one bubblewrap makes the user namespace. As root
-    (CI), the test drops to an unprivileged uid; the base interpreter lives under /root (mode
-    0700 here), which that uid could not read, so a private mount namespace shows it at the
-    same path in a traversable /root: what a grading machine with its Python outside /root
-    has."""
+    """The launcher run by an ordinary user: one bubblewrap makes the user namespace. The test
+    sets up what that user reads in a place it can read (``_readable_copy``), and runs the
+    interpreter of the virtual environment at its real path. As root (CI), the test drops to
+    an unprivileged uid; a Python installation that uid could not reach (the base interpreter
+    under /root, mode 0700; a virtual environment inside a clone in a closed folder) is shown
+    at its own path in a private mount namespace, in a traversable folder: what a grading
+    machine with its Python where its grader can read it has."""
     home = Path(tempfile.mkdtemp(prefix="sandbox-unprivileged-"))
     try:
+        repo = _readable_copy(home / "course")
         uid = os.getuid()
         (home / "driver.py").write_text(
             UNPRIVILEGED_DRIVER.format(
-                repo=str(REPO), makefile=str(REPO / "Makefile"), grader=str(REPO / "grader")
+                repo=str(repo), makefile=str(repo / "Makefile"), grader=str(repo / "grader")
             )
         )
+        python = Path(sys.prefix).resolve() / "bin" / Path(sys.executable).name
         env = {"HOME": str(home), "USER": "grader", "PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
         command = ["env", "-i", *(f"{k}={v}" for k, v in env.items())]
-        command += [sys.executable, str(home / "driver.py")]
+        command += [str(python), str(home / "driver.py")]
         if os.geteuid() == 0:
             uid = 1_900_000_000 + os.getpid()
             os.chown(home, uid, uid)
             home.chmod(0o755)
             drop = [f"--reuid={uid}", f"--regid={uid}", "--clear-groups"]
             command = ["setpriv", *drop, *command]
-            base = Path(sys.base_prefix).resolve()
-            if _is_within(base, Path("/root")):
-                stage = home / "base"
-                stage.mkdir()
-                script = (
-                    'mount --bind "$1" "$2" && mount -t tmpfs -o mode=0755 tmpfs /root && '
-                    'mkdir -p "$1" && mount --move "$2" "$1" && shift 2 && exec "$@"'
-                )
-                command = ["unshare", "--mount", "--propagation", "private", "sh", "-c"] + [
-                    script,
-                    "sh",
-                    str(base),
-                    str(stage),
-                    *command,
-                ]
+            prefixes = sorted({Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve()})
+            closed = {p: _closed_ancestor(p) for p in prefixes if _closed_ancestor(p)}
+            if closed:
+                # Each such Python is bound aside, a tmpfs (mode 0755) covers the closed folder,
+                # and the Python is moved back to its own path inside it.
+                assert not any(_is_within(home, a) for a in closed.values()), closed
+                binds, covers, moves, args = [], [], [], []
+                for index, prefix in enumerate(closed):
+                    stage = home / f"stage-{index}"
+                    stage.mkdir()
+                    n = 2 * index + 1
+                    prefix_arg, stage_arg = f'"${{{n}}}"', f'"${{{n + 1}}}"'
+                    binds.append(f"mount --bind {prefix_arg} {stage_arg}")
+                    moves.append(f"mkdir -p {prefix_arg} && mount --move {stage_arg} {prefix_arg}")
+                    args += [str(prefix), str(stage)]
+                for folder in sorted(set(closed.values())):
+                    covers.append(f"mount -t tmpfs -o mode=0755 tmpfs {shlex.quote(str(folder))}")
+                script = " && ".join([*binds, *covers, *moves])
+                script += f' && shift {len(args)} && exec "$@"'
+                unshare = ["unshare", "--mount", "--propagation", "private", "sh", "-c", script]
+                command = [*unshare, "sh", *args, *command]
         result = subprocess.run(command, capture_output=True, text=True, timeout=180)
         assert result.returncode == 0, result.stdout + result.stderr
         lines = result.stdout.splitlines()
-        assert lines[0] == f"DRIVER {uid} True"  # the grader itself can read the repository
+        assert lines[0] == f"DRIVER {uid} True"  # the grader itself can read its copy
         assert uid != 0
         kernel = [ast.literal_eval(line[len("KERNEL ") :]) for line in lines[1:]]
         workdir = home / "submitted" / "alice" / "so3-exp-log"
