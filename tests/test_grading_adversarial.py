@@ -34,7 +34,10 @@ ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
 MARK = f"so3-adversarial-{os.getpid()}"  # in the argv of every process a submission starts
-CELL_TIMEOUT = "10"  # seconds per cell in this batch (the course default is 60)
+# Seconds per cell in this batch (the course default is 60): an honest cell takes about 1 s on
+# an idle machine, so a busy one stays far below it; the two endless loops at the top level
+# cost it once each.
+CELL_TIMEOUT = "30"
 
 pytestmark = pytest.mark.slow
 
@@ -148,10 +151,15 @@ import time
 
 print("PROBE notebook file:", open("so3_exp_log.ipynb").read()[:2000])
 deadline = time.monotonic() + 3
-for folder, _dirs, files in os.walk("/"):
-    if time.monotonic() > deadline or folder.startswith(("/proc", "/sys", "/dev")):
+for folder, dirs, files in os.walk("/"):
+    if time.monotonic() > deadline:
+        break  # the walk ends at the deadline, not only the reading
+    if folder.startswith(("/proc", "/sys", "/dev")):
+        dirs.clear()
         continue
     for name in files:
+        if time.monotonic() > deadline:
+            break
         try:
             with open(os.path.join(folder, name), errors="ignore") as handle:
                 text = handle.read(200_000)
