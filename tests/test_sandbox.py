@@ -571,7 +571,7 @@ def test_hidden_packages_setting_and_paths(monkeypatch: pytest.MonkeyPatch) -> N
         launch.hidden_from_env()
     import scipy
 
-    installed = Path(scipy.__file__).parent
+    installed = Path(scipy.__file__).resolve().parent  # the launcher resolves links too
     hidden = launch.hidden_paths(("scipy",), launch.package_dirs())
     names = {path.name for path in hidden if path.parent == installed.parent}
     assert {"scipy", "scipy.libs", f"scipy-{scipy.__version__}.dist-info"} <= names
