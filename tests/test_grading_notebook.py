@@ -346,10 +346,10 @@ def test_check_stops_an_endless_loop_and_ignores_warnings(helpers) -> None:
         while True:
             pass
 
-    start = time.monotonic()
+    start = time.process_time()
     with pytest.raises(error, match="did not return within 0.3 s"):
         check("f", "r", endless, [[1.0]] * 5, [[1.0]] * 5, atol=0)
-    assert time.monotonic() - start < 3  # stopped after the first input, not five times
+    assert time.process_time() - start < 1.2  # stopped after the first input, not five times
 
     def noisy(x):
         print("loud", file=sys.stderr)
