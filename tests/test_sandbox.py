@@ -59,6 +59,7 @@ class Kernel:
             self.nb,
             config=config,
             timeout=timeout,
+            iopub_timeout=30,  # as grader/nbgrader_config.py: a busy machine delays outputs
             allow_errors=True,
             resources={"metadata": {"path": str(workdir)}},
         )
