@@ -8,9 +8,11 @@ import ast
 import importlib.util
 import json
 import os
+import shlex
 import shutil
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import tempfile
@@ -57,6 +59,7 @@ class Kernel:
             self.nb,
             config=config,
             timeout=timeout,
+            iopub_timeout=30,  # as grader/nbgrader_config.py: a busy machine delays outputs
             allow_errors=True,
             resources={"metadata": {"path": str(workdir)}},
         )
@@ -333,6 +336,67 @@ def test_cpu_limit_ends_an_infinite_loop(
     assert not Path(f"/proc/{pid}").exists()
 
 
+OUTPUT_CAP = 50_000
+LOUD = """import sys
+from IPython.display import display
+for _ in range(100):
+    print("x" * 999_999)  # 100 MB in all
+    sys.stderr.write("e" * 10_000)
+for _ in range(50):
+    display({"text/plain": "d" * 100_000}, raw=True)
+"y" * 10_000_000
+"""
+
+
+def test_the_kernel_drops_output_beyond_its_cap_before_sending_it(
+    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A cell that prints 100 MB, writes to stderr, displays 5 MB and ends in a 10 MB value:
+    the grading process receives the first OUTPUT_CAP characters (stream, display and result
+    output counted together, as safeguards.SafeExecute counts them) and one notice; the next
+    cell has its own allowance."""
+    monkeypatch.setenv("GRADER_SANDBOX_OUTPUT_CHARS", str(OUTPUT_CAP))
+    session = Kernel(sandbox_config, tmp_path)
+    with session.client.setup_kernel():
+        cell = nbformat.v4.new_code_cell(LOUD)
+        session.nb.cells.append(cell)
+        session.client.execute_cell(cell, 0)
+        kinds = [o.output_type for o in cell.outputs]
+        assert "error" not in kinds, cell.outputs
+        sizes = [
+            len(o.text) if o.output_type == "stream" else len(o.data["text/plain"])
+            for o in cell.outputs
+        ]
+        text = "".join(o.get("text", "") for o in cell.outputs)
+        notice = f"[output cut in the kernel: more than {OUTPUT_CAP} characters in this cell]"
+        assert text.count(notice) == 1
+        assert OUTPUT_CAP <= sum(sizes) <= OUTPUT_CAP + len(notice) + 2
+        assert "display_data" not in kinds and "execute_result" not in kinds
+        out, error = session.run("print('z' * 20_000)\n'w' * 20_000")
+        assert (out, error) == ("z" * 20_000 + "\n", None)
+        result = session.nb.cells[-1].outputs[-1]
+        assert result.output_type == "execute_result"
+        assert result.data["text/plain"] == repr("w" * 20_000)
+
+
+def test_a_virtual_environment_behind_a_link_is_one_mount(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A virtual environment reached through a symbolic link (a worktree's .venv) is mounted
+    once, at its real path, with the link beside it: the stubs over hidden packages, bound at
+    the real path, cover what the kernel imports through the link."""
+    launch = _launch_module()
+    real = Path(sys.prefix).resolve()
+    link = tmp_path / "link" / ".venv"
+    link.parent.mkdir()
+    link.symlink_to(real)
+    monkeypatch.setattr(sys, "prefix", str(link))
+    args = launch._python_binds(set())
+    assert args[-3:] == ["--symlink", str(real), str(link)]
+    assert args.count(str(link)) == 1  # no bind mount of its own
+    assert args[args.index(str(real)) - 1] == "--ro-bind"
+
+
 def test_cell_timeout_interrupts_and_the_kernel_goes_on(
     sandbox_config: Config, tmp_path: Path
 ) -> None:
@@ -508,7 +572,7 @@ def test_hidden_packages_setting_and_paths(monkeypatch: pytest.MonkeyPatch) -> N
         launch.hidden_from_env()
     import scipy
 
-    installed = Path(scipy.__file__).parent
+    installed = Path(scipy.__file__).resolve().parent  # the launcher resolves links too
     hidden = launch.hidden_paths(("scipy",), launch.package_dirs())
     names = {path.name for path in hidden if path.parent == installed.parent}
     assert {"scipy", "scipy.libs", f"scipy-{scipy.__version__}.dist-info"} <= names
@@ -617,48 +681,83 @@ with socket.create_server(("127.0.0.1", 0)) as server, kernel.client.setup_kerne
 """
 
 
+def _readable_copy(dest: Path) -> Path:
+    """What the unprivileged grader reads, copied to ``dest`` with modes anyone may read (the
+    clone itself may sit in a folder only its owner may enter, e.g. under /root or made by
+    ``mktemp -d``): the grading part of the course, this module and its helper, the Makefile."""
+    copy_course(dest, with_solutions=False)
+    (dest / "tests").mkdir()
+    for name in ("test_sandbox.py", "course_copy.py"):
+        shutil.copy(REPO / "tests" / name, dest / "tests" / name)
+    shutil.copy(REPO / "Makefile", dest / "Makefile")
+    for path in [dest, *dest.rglob("*")]:
+        if path.is_dir():
+            path.chmod(0o755)
+        elif not path.is_symlink():
+            path.chmod(0o755 if path.stat().st_mode & stat.S_IXUSR else 0o644)
+    return dest
+
+
+def _closed_ancestor(path: Path) -> Path | None:
+    """The outermost folder above ``path`` that other users may not enter, or None."""
+    for folder in reversed(path.parents):
+        if not folder.stat().st_mode & stat.S_IXOTH:
+            return folder
+    return None
+
+
 def test_unprivileged_grader_runs_the_sandbox() -> None:
-    """The launcher run by an ordinary user: one bubblewrap makes the user namespace. As root
-    (CI), the test drops to an unprivileged uid; the base interpreter lives under /root (mode
-    0700 here), which that uid could not read, so a private mount namespace shows it at the
-    same path in a traversable /root: what a grading machine with its Python outside /root
-    has."""
+    """The launcher run by an ordinary user: one bubblewrap makes the user namespace. The test
+    sets up what that user reads in a place it can read (``_readable_copy``), and runs the
+    interpreter of the virtual environment at its real path. As root (CI), the test drops to
+    an unprivileged uid; a Python installation that uid could not reach (the base interpreter
+    under /root, mode 0700; a virtual environment inside a clone in a closed folder) is shown
+    at its own path in a private mount namespace, in a traversable folder: what a grading
+    machine with its Python where its grader can read it has."""
     home = Path(tempfile.mkdtemp(prefix="sandbox-unprivileged-"))
     try:
+        repo = _readable_copy(home / "course")
         uid = os.getuid()
         (home / "driver.py").write_text(
             UNPRIVILEGED_DRIVER.format(
-                repo=str(REPO), makefile=str(REPO / "Makefile"), grader=str(REPO / "grader")
+                repo=str(repo), makefile=str(repo / "Makefile"), grader=str(repo / "grader")
             )
         )
+        python = Path(sys.prefix).resolve() / "bin" / Path(sys.executable).name
         env = {"HOME": str(home), "USER": "grader", "PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
         command = ["env", "-i", *(f"{k}={v}" for k, v in env.items())]
-        command += [sys.executable, str(home / "driver.py")]
+        command += [str(python), str(home / "driver.py")]
         if os.geteuid() == 0:
             uid = 1_900_000_000 + os.getpid()
             os.chown(home, uid, uid)
             home.chmod(0o755)
             drop = [f"--reuid={uid}", f"--regid={uid}", "--clear-groups"]
             command = ["setpriv", *drop, *command]
-            base = Path(sys.base_prefix).resolve()
-            if _is_within(base, Path("/root")):
-                stage = home / "base"
-                stage.mkdir()
-                script = (
-                    'mount --bind "$1" "$2" && mount -t tmpfs -o mode=0755 tmpfs /root && '
-                    'mkdir -p "$1" && mount --move "$2" "$1" && shift 2 && exec "$@"'
-                )
-                command = ["unshare", "--mount", "--propagation", "private", "sh", "-c"] + [
-                    script,
-                    "sh",
-                    str(base),
-                    str(stage),
-                    *command,
-                ]
+            prefixes = sorted({Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve()})
+            closed = {p: _closed_ancestor(p) for p in prefixes if _closed_ancestor(p)}
+            if closed:
+                # Each such Python is bound aside, a tmpfs (mode 0755) covers the closed folder,
+                # and the Python is moved back to its own path inside it.
+                assert not any(_is_within(home, a) for a in closed.values()), closed
+                binds, covers, moves, args = [], [], [], []
+                for index, prefix in enumerate(closed):
+                    stage = home / f"stage-{index}"
+                    stage.mkdir()
+                    n = 2 * index + 1
+                    prefix_arg, stage_arg = f'"${{{n}}}"', f'"${{{n + 1}}}"'
+                    binds.append(f"mount --bind {prefix_arg} {stage_arg}")
+                    moves.append(f"mkdir -p {prefix_arg} && mount --move {stage_arg} {prefix_arg}")
+                    args += [str(prefix), str(stage)]
+                for folder in sorted(set(closed.values())):
+                    covers.append(f"mount -t tmpfs -o mode=0755 tmpfs {shlex.quote(str(folder))}")
+                script = " && ".join([*binds, *covers, *moves])
+                script += f' && shift {len(args)} && exec "$@"'
+                unshare = ["unshare", "--mount", "--propagation", "private", "sh", "-c", script]
+                command = [*unshare, "sh", *args, *command]
         result = subprocess.run(command, capture_output=True, text=True, timeout=180)
         assert result.returncode == 0, result.stdout + result.stderr
         lines = result.stdout.splitlines()
-        assert lines[0] == f"DRIVER {uid} True"  # the grader itself can read the repository
+        assert lines[0] == f"DRIVER {uid} True"  # the grader itself can read its copy
         assert uid != 0
         kernel = [ast.literal_eval(line[len("KERNEL ") :]) for line in lines[1:]]
         workdir = home / "submitted" / "alice" / "so3-exp-log"
