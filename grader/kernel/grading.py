@@ -1,8 +1,9 @@
 """Test helpers of the course's notebooks (read-only; released beside the student notebook).
 
 They call your functions and compare what they return; they hold no solution and no expected
-value of a graded test. Each call of one of your functions may take at most
-``CALL_TIME_LIMIT`` seconds. Warnings and text printed to stderr inside your functions are
+value of a graded test. Each call of one of your functions may compute for at most
+``CALL_TIME_LIMIT`` seconds of CPU time (and, waiting included, at most ``CALL_WALL_FACTOR``
+times as long on the clock). Warnings and text printed to stderr inside your functions are
 captured, so they cannot fail a test by themselves (NaN, an exception or a wrong number does).
 A call that uses a library routine doing the job of the exercise (SciPy's expm/logm,
 scipy.spatial.transform's Rotation, mpmath's expm/logm, SymPy's Matrix.exp/log, Quaternion or
@@ -28,11 +29,13 @@ import signal
 import sys
 import textwrap
 import threading
+import time
 import warnings
 
 import numpy as np
 
-CALL_TIME_LIMIT = 2.0  # seconds per call of one of your functions
+CALL_TIME_LIMIT = 2.0  # seconds of CPU time per call of one of your functions
+CALL_WALL_FACTOR = 10  # a call that waits ends after this many times its CPU limit on the clock
 LINE_WIDTH = 95
 MAX_PROBLEM_CHARS = 2000
 # The file, in the notebook's folder, from which the graded tests read their inputs while
@@ -57,7 +60,7 @@ class CheckError(AssertionError):
 
 
 class _CallTimeout(BaseException):
-    """Raised by the alarm signal inside a call that takes too long."""
+    """Raised inside a call that takes too long: args[0] is "cpu" or "wall"."""
 
 
 class _Shortcut(BaseException):
@@ -65,7 +68,7 @@ class _Shortcut(BaseException):
 
 
 def _raise_timeout(signum, frame):
-    raise _CallTimeout()
+    raise _CallTimeout("cpu" if signum == signal.SIGPROF else "wall")
 
 
 def problem(kind: str, text: str, **details: str) -> dict:
@@ -75,17 +78,30 @@ def problem(kind: str, text: str, **details: str) -> dict:
 
 @contextlib.contextmanager
 def _time_limit(seconds: float):
-    """Raise _CallTimeout after the given seconds (no limit where there is no SIGALRM)."""
-    if not hasattr(signal, "setitimer"):  # Windows: the limit is the cell timeout
+    """Raise _CallTimeout("cpu") after the given seconds of this process's CPU time
+    (ITIMER_PROF: the same on a busy machine as on an idle one), or _CallTimeout("wall") after
+    CALL_WALL_FACTOR times as long on the clock (ITIMER_REAL: a call that waits). Timers that
+    were running before are put back with what is left of them. No limit where there is no
+    setitimer (Windows: nbgrader's cell timeout is the limit)."""
+    if not hasattr(signal, "setitimer"):
         yield
         return
-    previous = signal.signal(signal.SIGALRM, _raise_timeout)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    clocks = (
+        (signal.ITIMER_PROF, signal.SIGPROF, seconds, time.process_time),
+        (signal.ITIMER_REAL, signal.SIGALRM, seconds * CALL_WALL_FACTOR, time.monotonic),
+    )
+    saved = []
     try:
+        for timer, signum, limit, clock in clocks:
+            handler = signal.signal(signum, _raise_timeout)
+            saved.append((timer, signum, handler, clock(), clock, signal.setitimer(timer, limit)))
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        for timer, signum, handler, start, clock, (left, interval) in reversed(saved):
+            signal.setitimer(timer, 0)
+            signal.signal(signum, handler)
+            if left > 0:  # a timer that ran before this call: what is left of it
+                signal.setitimer(timer, max(left - (clock() - start), 1e-3), interval)
 
 
 # Library routines that would do the student's job, by the source file of their Python code
@@ -218,8 +234,13 @@ def _guarded(func, arg, seconds: float, watched=None, quiet: bool = False):
             warnings.simplefilter("always")
             with out, _time_limit(seconds), watch:
                 value = func(arg)
-    except _CallTimeout:
-        return None, problem(TIMEOUT, f"did not return within {seconds:g} s (an endless loop?)")
+    except _CallTimeout as timeout:
+        if timeout.args == ("wall",):
+            wall = seconds * CALL_WALL_FACTOR
+            text = f"did not return within {wall:g} s on the clock (is it waiting?)"
+        else:
+            text = f"did not return within {seconds:g} s of CPU time (an endless loop?)"
+        return None, problem(TIMEOUT, text)
     except _Shortcut:
         pass  # reported below
     except Exception as error:  # the student's exception is the finding, not a crash

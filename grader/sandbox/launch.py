@@ -23,6 +23,8 @@ What the kernel gets (see README.md for what this does and does not guarantee):
   ``grading.py`` and the inputs of the graded tests) are mounted read-only;
 - the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
 - rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core;
+- a cap on the output one cell sends (``kernel_startup.py``; ``GRADER_SANDBOX_OUTPUT_CHARS``):
+  what is beyond it is dropped in the kernel, before it is sent to the grading process;
 - a memory + pids cgroup of its own (v2, or v1), bounding all its processes together;
 - a seccomp filter (``seccomp_filter.py``, compiled by ``/usr/bin/python3`` with Debian's
   ``python3-seccomp``; the kernel does not start without it): no ptrace, mounts, namespaces,
@@ -32,6 +34,7 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_CPU_SECONDS`` [120], ``GRADER_SANDBOX_MEMORY_BYTES`` [2 GiB],
 ``GRADER_SANDBOX_NPROC`` [64], ``GRADER_SANDBOX_FSIZE_BYTES`` [128 MiB],
 ``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
+``GRADER_SANDBOX_OUTPUT_CHARS`` [1000000] (characters of output per cell),
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
 ``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing),
 ``GRADER_SANDBOX_READONLY`` [grading.py,grading-inputs.npz] (comma-separated file names),
@@ -117,6 +120,7 @@ def limits_from_env() -> dict[str, int]:
         "fsize": _int_env("GRADER_SANDBOX_FSIZE_BYTES", 128 * MIB),
         "tmp": _int_env("GRADER_SANDBOX_TMP_BYTES", 256 * MIB),
         "copy_max": _int_env("GRADER_SANDBOX_COPY_MAX_BYTES", 256 * MIB),
+        "output": _int_env("GRADER_SANDBOX_OUTPUT_CHARS", 1_000_000),
     }
     # The whole kernel (all its processes, its /tmp and /dev/shm) in one cgroup, when possible.
     limits["total"] = _int_env("GRADER_SANDBOX_TOTAL_MEMORY_BYTES", limits["as"])
@@ -160,14 +164,10 @@ def package_dirs() -> list[Path]:
         for pattern in ("lib/python3*/site-packages", "lib/python3*/dist-packages"):
             found += sorted(root.glob(pattern))
         found += sorted(root.glob("lib/python3/dist-packages"))
-    # A folder reached through a symbolic link (a virtual environment that is a link, as in a
-    # second working tree) is mounted at both paths: both must be listed, or the stubs would
-    # cover one path only and the package would stay importable through the other.
     unique: list[Path] = []
     for folder in found:
-        for path in (folder.resolve(), folder.absolute()):
-            if path.is_dir() and path not in unique:
-                unique.append(path)
+        if folder.is_dir() and folder.resolve() not in unique:
+            unique.append(folder.resolve())
     return unique
 
 
@@ -496,7 +496,9 @@ def _bind(kind: str, source: str, dest: str, made: set[str]) -> list[str]:
 
 
 def _python_binds(made: set[str]) -> list[str]:
-    """The virtual environment and its base interpreter, read-only, at their own paths."""
+    """The virtual environment and its base interpreter, read-only, at their own paths; a
+    virtual environment reached through a symbolic link gets the link too (one mount, so that
+    the stubs over hidden packages cover both paths)."""
     args: list[str] = []
     seen: list[Path] = []
     for prefix in (Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve()):
@@ -505,7 +507,8 @@ def _python_binds(made: set[str]) -> list[str]:
         seen.append(prefix)
         args += _bind("--ro-bind", str(prefix), str(prefix), made)
     if Path(sys.prefix) != Path(sys.prefix).resolve():
-        args += _bind("--ro-bind", sys.prefix, sys.prefix, made)
+        link = str(Path(sys.prefix).resolve())
+        args += [*_parent_dirs(sys.prefix, made), "--symlink", link, sys.prefix]
     return args
 
 
@@ -606,6 +609,8 @@ def build_command(
         "PYTHONWARNINGS": "ignore:Couldn't bind IOPub Pipe",
         # The kernel's parent is the namespace's init (pid 1): no parent polling, no banner.
         "JPY_PARENT_PID": "1",
+        # Read by kernel_startup.py: characters of output one cell may send.
+        "GRADER_SANDBOX_OUTPUT_CHARS": str(limits["output"]),
     }
     cmd.append("--clearenv")
     for key, value in env.items():
