@@ -27,6 +27,10 @@ NOTEBOOKS = [
     "04-exp-is-a-rotation.md",
     "05-logarithm.md",
     "06-small-angle-series.md",
+    "07-twist-exponential.md",
+    "08-se3-logarithm.md",
+    "09-jacobians-adjoint.md",
+    "10-se2.md",
 ]
 CELL_TIMEOUT = 60  # seconds, per cell
 NOTEBOOK_TIMEOUT = 120  # seconds, per notebook (pytest-timeout), wide for a loaded machine
@@ -69,6 +73,30 @@ MUTATIONS = {
         "sp.Rational(7, 360)",
         "wrong tau^4 coefficient of tau / (2 sin tau)",
     ),
+    "07-twist-exponential.md": (
+        "twist-powers",
+        "Xi4 + tau2 * Xi2",
+        "Xi4 - tau2 * Xi2",
+        "wrong sign of the fourth power: xi^4 = +tau^2 xi^2",
+    ),
+    "08-se3-logarithm.md": (
+        "angle-pi",
+        "v + w_pi.cross(p) - R_pi * v",
+        "-v - R_pi * v",
+        "at tau = pi the second twist is (-v, -w)",
+    ),
+    "09-jacobians-adjoint.md": (
+        "jl-r-jr",
+        "V_of(+1) - R * V_of(-1)",
+        "V_of(+1) - R.T * V_of(-1)",
+        "J_l = R^T J_r instead of R J_r",
+    ),
+    "10-se2.md": (
+        "se2-log",
+        "[[half, theta / 2], [-theta / 2, half]]",
+        "[[half, -theta / 2], [theta / 2, half]]",
+        "the off-diagonal entries of V_2^-1 with the wrong sign",
+    ),
 }
 
 
@@ -105,7 +133,7 @@ def cell_by_tag(nb: nbformat.NotebookNode, tag: str) -> nbformat.NotebookNode:
     return cells[0]
 
 
-def test_folder_holds_exactly_the_six_notebooks() -> None:
+def test_folder_holds_exactly_the_listed_notebooks() -> None:
     assert sorted(p.name for p in NOTEBOOK_DIR.glob("*.md") if p.name != "README.md") == NOTEBOOKS
     assert list(NOTEBOOK_DIR.glob("*.ipynb")) == [], "the notebooks are kept as MyST Markdown"
     assert sorted(MUTATIONS) == NOTEBOOKS
