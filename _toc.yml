@@ -21,6 +21,21 @@ parts:
       - file: book/logarithm
         sections:
           - file: notebooks/derivations/05-logarithm
+  - caption: Rigid-body motions
+    chapters:
+      - file: book/se3
+      - file: book/se3-exponential
+        sections:
+          - file: notebooks/derivations/07-twist-exponential
+      - file: book/so3-jacobians
+        sections:
+          - file: notebooks/derivations/09-jacobians-adjoint
+      - file: book/se3-logarithm
+        sections:
+          - file: notebooks/derivations/08-se3-logarithm
+      - file: book/se2
+        sections:
+          - file: notebooks/derivations/10-se2
   - caption: Wrapping up
     chapters:
       - file: book/summary

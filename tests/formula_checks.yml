@@ -200,3 +200,78 @@ exercises.md:
     checks: ['page: exercises#check-exercise-7']
   - formula: '-\sin\theta & 0 & 1'
     checks: ['page: exercises#check-exercise-7']
+
+se3.md:
+  - label: eq-se3-group
+    checks: ['page: se3#check-se3-group']
+  - label: eq-twist-hat
+    checks: ['page: se3#check-se3-twists', 'notebook: 07-twist-exponential#twist-powers']
+  - label: eq-body-spatial-twist
+    checks: ['page: se3#check-se3-twists']
+  - label: eq-adjoint
+    checks: ['notebook: 09-jacobians-adjoint#adjoint', 'page: se3#check-adjoint']
+  - label: eq-ad
+    checks: ['notebook: 09-jacobians-adjoint#adjoint']
+  - label: eq-twist-order
+    checks: ['page: se3#check-twist-order']
+
+se3-exponential.md:
+  - label: eq-twist-powers
+    checks: ['notebook: 07-twist-exponential#twist-powers']
+  - label: eq-exp-twist
+    checks:
+      - 'notebook: 07-twist-exponential#v-series'
+      - 'notebook: 07-twist-exponential#exp-in-se3'
+  - label: eq-v-matrix
+    checks: ['notebook: 07-twist-exponential#v-series']
+  - label: eq-v-grouped
+    checks: ['notebook: 07-twist-exponential#v-series']
+  - label: eq-v-small-angle
+    checks:
+      - 'notebook: 07-twist-exponential#v-small-angle'
+      - 'page: se3-exponential#check-v-small-angle'
+  - label: eq-pure-translation
+    checks:
+      - 'notebook: 07-twist-exponential#v-small-angle'
+      - 'page: se3-exponential#check-v-small-angle'
+  - label: eq-screw-axis
+    checks: ['notebook: 07-twist-exponential#screw', 'page: se3-exponential#check-screw']
+  - label: eq-screw
+    checks: ['notebook: 07-twist-exponential#screw', 'page: se3-exponential#check-screw']
+
+so3-jacobians.md:
+  - label: eq-jacobian-definition
+    checks: ['notebook: 09-jacobians-adjoint#jl-is-v']
+  - label: eq-jacobians
+    checks: ['notebook: 09-jacobians-adjoint#jl-is-v', 'page: so3-jacobians#check-jacobian-uses']
+  - label: eq-jl-r-jr
+    checks: ['notebook: 09-jacobians-adjoint#jl-r-jr', 'page: so3-jacobians#check-jacobian-uses']
+  - label: eq-jacobian-inverses
+    checks:
+      - 'notebook: 09-jacobians-adjoint#jacobian-inverses'
+      - 'notebook: 08-se3-logarithm#v-inverse'
+  - label: eq-angular-velocity-jacobian
+    checks: ['notebook: 09-jacobians-adjoint#jl-is-v', 'page: so3-jacobians#check-jacobian-uses']
+  - label: eq-first-order-composition
+    checks: ['page: so3-jacobians#check-jacobian-uses']
+
+se3-logarithm.md:
+  - label: eq-se3-log
+    checks:
+      - 'notebook: 08-se3-logarithm#v-inverse'
+      - 'notebook: 08-se3-logarithm#log-exp'
+      - 'page: se3-logarithm#check-se3-log'
+  - label: eq-v-inverse-series
+    checks: ['notebook: 08-se3-logarithm#v-inverse-series', 'page: se3-logarithm#check-se3-log']
+  - label: eq-se3-log-pi
+    checks: ['notebook: 08-se3-logarithm#angle-pi', 'page: se3-logarithm#check-se3-log-pi']
+
+se2.md:
+  - label: eq-se2-hat
+    checks: ['notebook: 10-se2#se2-exp', 'page: se2#check-se2-pitfalls']
+  - label: eq-se2-exp
+    checks: ['notebook: 10-se2#se2-exp']
+  - label: eq-se2-log
+    checks: ['notebook: 10-se2#se2-log', 'notebook: 10-se2#se2-angle']
+  - label: eq-se2-robot
+    checks: ['page: se2#check-se2-robot']

@@ -50,6 +50,11 @@ PAGES = [
     "so3",
     "rodrigues",
     "logarithm",
+    "se3",
+    "se3-exponential",
+    "so3-jacobians",
+    "se3-logarithm",
+    "se2",
     "summary",
     "exercises",
     "lecture-notes",
@@ -63,6 +68,10 @@ DERIVATIONS = [
     "04-exp-is-a-rotation",
     "05-logarithm",
     "06-small-angle-series",
+    "07-twist-exponential",
+    "08-se3-logarithm",
+    "09-jacobians-adjoint",
+    "10-se2",
 ]
 FORBIDDEN_MARKERS = ["BEGIN SOLUTION", "BEGIN HIDDEN TESTS"]
 MIN_SOLUTION_LINE = 25  # non-space characters for a solution line to count as nontrivial
