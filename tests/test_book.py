@@ -142,7 +142,9 @@ def test_page_source_is_a_mystnb_notebook_without_graded_code(page: str) -> None
         if not one_line:
             in_math = not in_math
     assert not in_math, f"{page}.md: unclosed $$ block"
-    for name in ["hat", "vee", "exp_so3", "log_so3", "exp_so3_axis_angle", "log_so3_axis_angle"]:
+    graded = ["hat", "vee", "exp_so3", "log_so3", "exp_so3_axis_angle", "log_so3_axis_angle"]
+    graded += [f"{op}_{group}" for op in ("hat", "vee", "exp", "log") for group in ("se3", "se2")]
+    for name in graded:
         assert not re.search(rf"def\s+{name}\s*\(", text), f"{page}.md defines {name}"
     assert "import solutions" not in text and "from solutions" not in text
 
@@ -154,6 +156,17 @@ def test_structured_results_use_sphinx_proof() -> None:
     assert "```{prf:lemma}" in so3 and "```{prf:proof}" in so3
     assert "```{prf:theorem}" in rodrigues and "```{prf:proof}" in rodrigues
     assert "```{prf:proposition}" in logarithm and "```{prf:proof}" in logarithm
+    expected = {
+        "se3": ["definition", "lemma", "proof"],
+        "se3-exponential": ["theorem", "proof"],
+        "so3-jacobians": ["definition", "theorem", "proof"],
+        "se3-logarithm": ["proposition", "proof"],
+        "se2": ["proposition", "proof"],
+    }
+    for page, kinds in expected.items():
+        text = (BOOK / f"{page}.md").read_text()
+        for kind in kinds:
+            assert "```{prf:" + kind in text, f"{page}.md has no prf:{kind}"
 
 
 # --------------------------------------------------------------------------- browser test
