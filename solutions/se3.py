@@ -1,0 +1,338 @@
+"""Rigid-body motions SE(3): twists, exponential, logarithm, adjoint, Jacobians of SO(3).
+
+Notation (as in the book): a twist is ``xi = (v, w)``, linear part first (Murray-Li-Sastry,
+Sophus); ``w`` is a rotation vector of angle ``tau = |w|``; ``W = [w]x``. A transform is the 4x4
+homogeneous matrix ``T = [[R, p], [0, 1]]``. Lynch-Park's *Modern Robotics* and SciPy's
+``RigidTransform.from_exp_coords`` order the twist ``(w, v)``: convert with
+``np.concatenate([xi[..., 3:], xi[..., :3]], axis=-1)`` (the same expression converts back).
+
+The rotation parts are ``solutions.so3.exp_so3`` and ``solutions.so3.log_so3``; this module adds
+the translation, through the left Jacobian of SO(3),
+
+    ``V = J_l(w) = sum_n W**n / (n + 1)! = I + B W + C W**2``,
+    ``B = (1 - cos tau)/tau**2``, ``C = (tau - sin tau)/tau**3``,
+    ``V**-1 = I - W/2 + D W**2``, ``D = (1 - (tau/2) cot(tau/2))/tau**2``.
+
+Every function works on one input or on a batch: leading axes are batch axes. Each output
+element is computed from its own input element by element-wise operations only, and the
+branch (series or closed form) is chosen per element, so a batch gives the same numbers as
+one call per element. Bad input raises ``ValueError`` naming what was expected; no function
+returns NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from solutions.so3 import (
+    ORTHOGONALITY_TOL,
+    SKEW_TOL,
+    FloatArray,
+    _as_real_array,
+    _at,
+    _raise_non_finite,
+    _stable_norm,
+    exp_so3,
+    hat,
+    log_so3,
+    vee,
+)
+
+__all__ = [
+    "JACOBIAN_SERIES_MAX_ANGLE_SQ",
+    "adjoint_se3",
+    "exp_se3",
+    "hat_se3",
+    "left_jacobian_so3",
+    "left_jacobian_so3_inv",
+    "log_se3",
+    "right_jacobian_so3",
+    "right_jacobian_so3_inv",
+    "vee_se3",
+]
+
+JACOBIAN_SERIES_MAX_ANGLE_SQ: float = 1e-6
+"""Below this ``tau**2`` the coefficients of ``V = J_l`` and ``V**-1`` come from their series.
+
+``B = 1/2 - tau**2/24 + tau**4/720``, ``C = 1/6 - tau**2/120 + tau**4/5040`` and
+``D = 1/12 + tau**2/720 + tau**4/30240``; the first terms left out are ``tau**6/40320``,
+``tau**6/362880`` and ``tau**6/1209600``, below ``2.5e-23``, ``2.8e-24`` and ``8.3e-25`` at the
+threshold (``tau < 1e-3``): relative errors under ``1e-22``, far below float64 eps (2.2e-16).
+The series need ``tau**2`` only, so they stay right where ``tau**2`` underflows
+(``tau = 1e-300``) and at ``w = 0``, where the closed forms divide 0 by 0.
+Above the threshold the closed forms are used with the unit axis ``a = w/tau``:
+``V = I + b [a]x + c [a]x**2``, ``b = (1 - cos tau)/tau = sin(tau/2)**2/(tau/2)``,
+``c = 1 - sin(tau)/tau``, and ``V**-1 = I - (tau/2) [a]x + (1 - (tau/2) cot(tau/2)) [a]x**2``.
+``c`` and ``1 - (tau/2) cot(tau/2)`` cancel for small ``tau``, but each rounding error (about
+eps) multiplies ``[a]x**2``, of norm 1, so it adds about eps ``|v|`` to ``V v``: no loss beyond
+eps at any angle. The unit-axis form cannot overflow, whatever ``|w|``.
+"""
+
+
+def _cross(
+    a0: FloatArray, a1: FloatArray, a2: FloatArray, b0: FloatArray, b1: FloatArray, b2: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Components of ``a x b``."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+def _axis_and_angle(w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(a, tau**2, tau/2, small)`` for rotation vectors ``w`` of shape ``(n, 3)``.
+
+    ``small`` marks ``tau**2 < JACOBIAN_SERIES_MAX_ANGLE_SQ``; there ``a = w``, elsewhere
+    ``a = w/tau`` (the unit axis). ``tau`` is overflow-safe.
+    """
+    x, y, z = w[:, 0], w[:, 1], w[:, 2]
+    with np.errstate(over="ignore"):
+        t2 = x * x + y * y + z * z
+    small = t2 < JACOBIAN_SERIES_MAX_ANGLE_SQ
+    tau = np.sqrt(t2)
+    huge = ~np.isfinite(tau)
+    if huge.any():
+        tau[huge] = _stable_norm(x[huge], y[huge], z[huge])
+    a = w / np.where(small, 1.0, tau)[:, None]
+    return a, t2, 0.5 * tau, small
+
+
+def _left_coefficients(w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(a, beta, gamma)`` with ``J_l(w) = I + beta [a]x + gamma [a]x**2`` (see the threshold)."""
+    a, t2, h, small = _axis_and_angle(w)
+    s = np.sin(h)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = s * s / h
+        c = 1.0 - s * np.cos(h) / h  # sin(tau)/tau = sin(h) cos(h)/h
+    beta = np.where(small, 0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0)), b)
+    gamma = np.where(small, 1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0)), c)
+    return a, beta, gamma
+
+
+def _left_inverse_coefficients(w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(a, beta, gamma)`` with ``J_l(w)**-1 = I + beta [a]x + gamma [a]x**2``."""
+    a, t2, h, small = _axis_and_angle(w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = 1.0 - h / np.tan(h)  # (tau/2) cot(tau/2)
+    beta = np.where(small, -0.5, -h)
+    gamma = np.where(small, 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0)), d)
+    return a, beta, gamma
+
+
+def _apply(a: FloatArray, beta: FloatArray, gamma: FloatArray, u: FloatArray) -> FloatArray:
+    """``u + beta (a x u) + gamma (a x (a x u))`` for ``(n, 3)`` arrays ``a, u``."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    u0, u1, u2 = u[:, 0], u[:, 1], u[:, 2]
+    c0, c1, c2 = _cross(a0, a1, a2, u0, u1, u2)
+    d0, d1, d2 = _cross(a0, a1, a2, c0, c1, c2)
+    out = np.empty_like(u)
+    out[:, 0] = u0 + (beta * c0 + gamma * d0)
+    out[:, 1] = u1 + (beta * c1 + gamma * d1)
+    out[:, 2] = u2 + (beta * c2 + gamma * d2)
+    return out
+
+
+def _matrix(a: FloatArray, beta: FloatArray, gamma: FloatArray) -> FloatArray:
+    """``I + beta [a]x + gamma [a]x**2`` as ``(n, 3, 3)``, from ``[a]x**2 = a a^T - |a|**2 I``."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    s0, s1, s2 = a0 * a0, a1 * a1, a2 * a2
+    J = np.empty((a.shape[0], 3, 3))
+    J[:, 0, 0] = 1.0 - gamma * (s1 + s2)
+    J[:, 1, 1] = 1.0 - gamma * (s0 + s2)
+    J[:, 2, 2] = 1.0 - gamma * (s0 + s1)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        sym = gamma * (a[:, i] * a[:, j])
+        skew = beta * a[:, k]
+        J[:, i, j] = sym - skew
+        J[:, j, i] = sym + skew
+    return J
+
+
+def _vectors(w: ArrayLike, name: str, size: int) -> tuple[FloatArray, tuple[int, ...]]:
+    """``w`` as finite ``(n, size)`` float64 rows and its batch shape, or a ValueError."""
+    arr = _as_real_array(w, name, (size,))
+    if not np.isfinite(arr).all():
+        _raise_non_finite(arr, name, 1)
+    return arr.reshape(-1, size), arr.shape[:-1]
+
+
+def _check_homogeneous(M: FloatArray, name: str, last: float) -> None:
+    """ValueError unless ``M[..., -1, :]`` is exactly ``(0, ..., 0, last)`` and ``M`` is finite.
+
+    Homogeneous matrices built or multiplied in float64 keep this row exactly (``0 * x = 0``,
+    ``1 * 1 = 1``), so no tolerance is needed.
+    """
+    if not np.isfinite(M).all():
+        _raise_non_finite(M, name, 2)
+    size = M.shape[-1]
+    row = M[..., -1, :].reshape(-1, size)
+    expected = np.zeros(size)
+    expected[-1] = last
+    bad = (row != expected).any(axis=-1)
+    if bad.any():
+        first = int(np.argmax(bad))
+        want = ", ".join(["0"] * (size - 1) + [f"{last:g}"])
+        raise ValueError(
+            f"{name} must have bottom row ({want}) exactly; got {tuple(row[first].tolist())}"
+            + _at(first, M.shape[:-2])
+        )
+
+
+def _check_rotation(R: FloatArray, name: str, batch: tuple[int, ...], tol: float) -> None:
+    """ValueError unless each ``(n, d, d)`` block has ``max |R^T R - I| <= tol`` and ``det > 0``."""
+    d = R.shape[-1]
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(d)).max(axis=(-2, -1), initial=0.0)
+    bad = ~(err <= tol)
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise ValueError(
+            f"{name} must be a rotation matrix (orthogonal: max |R^T R - I| <= tol={tol:g}); "
+            f"got max |R^T R - I| = {err[first]:.3g}" + _at(first, batch)
+        )
+    det = np.linalg.det(R)
+    bad = det <= 0.0
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise ValueError(
+            f"{name} must be a rotation matrix (det = +1); got det = {det[first]:.6g}, "
+            "a reflection" + _at(first, batch)
+        )
+
+
+def hat_se3(xi: ArrayLike) -> FloatArray:
+    """4x4 matrix of a twist ``xi = (v, w)``: ``hat_se3(xi) = [[hat(w), v], [0, 0]]``.
+
+    ``hat_se3(xi) @ (q, 1) = (w x q + v, 0)``; shape ``(..., 6) -> (..., 4, 4)``.
+    """
+    flat, batch = _vectors(xi, "xi", 6)
+    X = np.zeros((flat.shape[0], 4, 4))
+    X[:, :3, :3] = hat(flat[:, 3:])
+    X[:, :3, 3] = flat[:, :3]
+    return X.reshape(batch + (4, 4))
+
+
+def vee_se3(X: ArrayLike, *, tol: float = SKEW_TOL) -> FloatArray:
+    """Inverse of ``hat_se3``: ``(v, w) = (X[:3, 3], vee(X[:3, :3]))``.
+
+    ``X`` must be a twist matrix: bottom row exactly ``(0, 0, 0, 0)`` and a skew-symmetric
+    rotation block (``vee``'s test with ``tol``), else ValueError. ``vee_se3(hat_se3(xi)) == xi``
+    exactly. Shape ``(..., 4, 4) -> (..., 6)``.
+    """
+    X = _as_real_array(X, "X", (4, 4))
+    _check_homogeneous(X, "X", 0.0)
+    try:
+        w = vee(X[..., :3, :3], tol=tol)
+    except ValueError as err:
+        raise ValueError(f"the block X[..., :3, :3] of a twist matrix: {err}") from None
+    return np.concatenate([X[..., :3, 3], w], axis=-1)
+
+
+def exp_se3(xi: ArrayLike) -> FloatArray:
+    """Homogeneous transform of a twist: ``exp(hat_se3(xi)) = [[exp_so3(w), V v], [0, 1]]``.
+
+    ``V = J_l(w) = I + ((1 - cos tau)/tau**2) W + ((tau - sin tau)/tau**3) W**2``,
+    ``tau = |w|``; series below ``JACOBIAN_SERIES_MAX_ANGLE_SQ``; ``V = I`` at ``w = 0`` (pure
+    translation). Any finite ``xi``. Shape ``(..., 6) -> (..., 4, 4)``.
+    """
+    flat, batch = _vectors(xi, "xi", 6)
+    v, w = flat[:, :3], flat[:, 3:]
+    T = np.zeros((flat.shape[0], 4, 4))
+    T[:, :3, :3] = exp_so3(w)
+    T[:, :3, 3] = _apply(*_left_coefficients(w), v)
+    T[:, 3, 3] = 1.0
+    return T.reshape(batch + (4, 4))
+
+
+def log_se3(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
+    """Twist ``(v, w)`` of a transform, the angle ``tau = |w|`` in ``[0, pi]``.
+
+    ``w = log_so3(R)`` and ``v = V**-1 p``, ``V**-1 = I - W/2 + D W**2``,
+    ``D = (1 - (tau/2) cot(tau/2))/tau**2`` (series ``1/12 + tau**2/720 + tau**4/30240`` below
+    ``JACOBIAN_SERIES_MAX_ANGLE_SQ``). At ``tau = pi`` the twists ``(v, w)`` and
+    ``(v + w x p, -w)`` give the same ``T``; the one returned has the ``w`` of ``log_so3`` (its
+    first nonzero component positive). ``T`` must have bottom row exactly ``(0, 0, 0, 1)`` and
+    a rotation block accepted by ``log_so3`` with ``tol`` (a noisy block gets the logarithm of
+    its nearest rotation), else ValueError. Shape ``(..., 4, 4) -> (..., 6)``.
+    """
+    T = _as_real_array(T, "T", (4, 4))
+    _check_homogeneous(T, "T", 1.0)
+    batch = T.shape[:-2]
+    flat = T.reshape(-1, 4, 4)
+    try:
+        w = log_so3(flat[:, :3, :3], tol=tol)
+    except ValueError as err:
+        message = str(err).replace("R must", "the rotation block T[..., :3, :3] must", 1)
+        if batch:  # log_so3 saw a flat batch: give the index in T's batch shape
+            flat_at = message.rsplit(" at batch index (", 1)
+            if len(flat_at) == 2:
+                index = int(flat_at[1].rstrip(",)"))
+                message = flat_at[0] + _at(index, batch)
+        raise ValueError(message) from None
+    v = _apply(*_left_inverse_coefficients(w), flat[:, :3, 3])
+    return np.concatenate([v, w], axis=-1).reshape(batch + (6,))
+
+
+def adjoint_se3(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
+    """Adjoint of a transform on twists ``(v, w)``: ``Ad_T = [[R, [p]x R], [0, R]]``.
+
+    Defined by ``T hat_se3(xi) T**-1 = hat_se3(Ad_T xi)``, so ``xi_s = Ad_T xi_b``. ``T`` is
+    checked as by ``log_se3`` (bottom row, ``max |R^T R - I| <= tol``, ``det R > 0``).
+    Shape ``(..., 4, 4) -> (..., 6, 6)``.
+    """
+    T = _as_real_array(T, "T", (4, 4))
+    _check_homogeneous(T, "T", 1.0)
+    batch = T.shape[:-2]
+    flat = T.reshape(-1, 4, 4)
+    R = flat[:, :3, :3]
+    _check_rotation(R, "the rotation block T[..., :3, :3]", batch, tol)
+    p0, p1, p2 = flat[:, 0, 3], flat[:, 1, 3], flat[:, 2, 3]
+    Ad = np.zeros((flat.shape[0], 6, 6))
+    Ad[:, :3, :3] = R
+    Ad[:, 3:, 3:] = R
+    for j in range(3):  # column j of [p]x R is p x R[:, j]
+        c0, c1, c2 = _cross(p0, p1, p2, R[:, 0, j], R[:, 1, j], R[:, 2, j])
+        Ad[:, 0, 3 + j] = c0
+        Ad[:, 1, 3 + j] = c1
+        Ad[:, 2, 3 + j] = c2
+    return Ad.reshape(batch + (6, 6))
+
+
+def left_jacobian_so3(w: ArrayLike) -> FloatArray:
+    """``J_l(w) = I + ((1 - cos tau)/tau**2) W + ((tau - sin tau)/tau**3) W**2`` (``= V``).
+
+    ``J_l(w) = sum_n W**n/(n + 1)!``; series below ``JACOBIAN_SERIES_MAX_ANGLE_SQ``.
+    ``J_l(w) = exp_so3(w) J_r(w)``. Shape ``(..., 3) -> (..., 3, 3)``.
+    """
+    flat, batch = _vectors(w, "w", 3)
+    return _matrix(*_left_coefficients(flat)).reshape(batch + (3, 3))
+
+
+def right_jacobian_so3(w: ArrayLike) -> FloatArray:
+    """``J_r(w) = J_l(-w) = I - ((1 - cos tau)/tau**2) W + ((tau - sin tau)/tau**3) W**2``.
+
+    The body angular velocity of ``R(t) = exp_so3(w(t))`` is ``w_b = J_r(w) dw/dt``.
+    Shape ``(..., 3) -> (..., 3, 3)``.
+    """
+    flat, batch = _vectors(w, "w", 3)
+    a, beta, gamma = _left_coefficients(flat)
+    return _matrix(a, -beta, gamma).reshape(batch + (3, 3))
+
+
+def left_jacobian_so3_inv(w: ArrayLike) -> FloatArray:
+    """``J_l(w)**-1 = I - W/2 + ((1 - (tau/2) cot(tau/2))/tau**2) W**2`` (``= V**-1``).
+
+    Series ``1/12 + tau**2/720 + tau**4/30240`` of the last coefficient below
+    ``JACOBIAN_SERIES_MAX_ANGLE_SQ``. ``J_l`` is singular at ``tau = 2 pi k``, ``k >= 1``; near
+    there the entries grow like ``1/(tau - 2 pi k)``. Shape ``(..., 3) -> (..., 3, 3)``.
+    """
+    flat, batch = _vectors(w, "w", 3)
+    return _matrix(*_left_inverse_coefficients(flat)).reshape(batch + (3, 3))
+
+
+def right_jacobian_so3_inv(w: ArrayLike) -> FloatArray:
+    """``J_r(w)**-1 = J_l(-w)**-1 = I + W/2 + ((1 - (tau/2) cot(tau/2))/tau**2) W**2``.
+
+    First-order composition: ``exp(a) exp(d) = exp(a + J_r(a)**-1 d + O(|d|**2))``.
+    Shape ``(..., 3) -> (..., 3, 3)``.
+    """
+    flat, batch = _vectors(w, "w", 3)
+    a, beta, gamma = _left_inverse_coefficients(flat)
+    return _matrix(a, -beta, gamma).reshape(batch + (3, 3))
