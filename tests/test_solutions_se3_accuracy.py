@@ -7,7 +7,7 @@ The reference is written here with mpmath only (it shares no code with ``solutio
   ``A = sum (-1)**k t**(2k)/(2k+1)!``, ``B = sum (-1)**k t**(2k)/(2k+2)!``,
   ``C = sum (-1)**k t**(2k)/(2k+3)!`` (``V = sum W**n/(n+1)!``), summed at 70 digits until the
   terms are below 1e-75: no cancellation and no 0/0 at any angle (closed forms for ``t > 8``).
-  ``mpmath.expm`` of the 4x4 twist matrix on a sample of cases.
+  Checked against ``mpmath.expm`` of the 4x4 twist matrix on a sample of cases.
 - ``log``: the rotation part is the principal logarithm of the orthogonal polar factor ``Q``
   of the float64 rotation block (Newton ``X <- (X + X^-T)/2``), ``w = a t / sin t``
   (``a = vee((Q - Q^T)/2)``, ``t = atan2(|a|, (tr Q - 1)/2)``), at ``t = pi`` the axis from
