@@ -33,11 +33,11 @@ from solutions.so3 import (
     _at,
     _raise_non_finite,
     _stable_norm,
-    exp_so3,
     hat,
-    log_so3,
     vee,
 )
+from solutions.so3 import _exp_block as _exp_so3_block  # exp_so3 written into a view
+from solutions.so3 import _log_block as _log_so3_block  # log_so3 written into a view
 
 __all__ = [
     "JACOBIAN_SERIES_MAX_ANGLE_SQ",
@@ -70,6 +70,11 @@ eps at any angle. The unit-axis form cannot overflow, whatever ``|w|``.
 """
 
 
+_BLOCK: int = 8192
+"""Batches are processed in blocks of this many elements, so that the temporaries stay in the
+CPU cache. Every operation is element-wise, so the results do not depend on it."""
+
+
 def _cross(
     a0: FloatArray, a1: FloatArray, a2: FloatArray, b0: FloatArray, b1: FloatArray, b2: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -77,73 +82,93 @@ def _cross(
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-def _axis_and_angle(w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """``(a, tau**2, tau/2, small)`` for rotation vectors ``w`` of shape ``(n, 3)``.
+def _coefficients(w: FloatArray, inverse: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(a, beta, gamma)`` with ``J_l(w) = I + beta [a]x + gamma [a]x**2`` (or ``J_l(w)**-1``
+    if ``inverse``) for rotation vectors given as rows ``w`` of shape ``(3, n)``.
 
-    ``small`` marks ``tau**2 < JACOBIAN_SERIES_MAX_ANGLE_SQ``; there ``a = w``, elsewhere
-    ``a = w/tau`` (the unit axis). ``tau`` is overflow-safe.
+    Where ``tau**2 < JACOBIAN_SERIES_MAX_ANGLE_SQ``: ``a = w`` and the series of ``B, C`` (or
+    ``-1/2, D``); elsewhere ``a = w/tau`` and ``b = sin(h)**2/h``, ``c = 1 - sin(h) cos(h)/h``
+    (or ``-h``, ``1 - h/tan(h)``), ``h = tau/2``. ``tau`` is overflow-safe.
     """
-    x, y, z = w[:, 0], w[:, 1], w[:, 2]
+    x, y, z = w
     with np.errstate(over="ignore"):
-        t2 = x * x + y * y + z * z
-    small = t2 < JACOBIAN_SERIES_MAX_ANGLE_SQ
+        t2 = x * x
+        t2 += y * y
+        t2 += z * z
     tau = np.sqrt(t2)
-    huge = ~np.isfinite(tau)
-    if huge.any():
+    if not tau.max(initial=0.0) < np.inf:
+        huge = ~np.isfinite(tau)
         tau[huge] = _stable_norm(x[huge], y[huge], z[huge])
-    a = w / np.where(small, 1.0, tau)[:, None]
-    return a, t2, 0.5 * tau, small
-
-
-def _left_coefficients(w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(a, beta, gamma)`` with ``J_l(w) = I + beta [a]x + gamma [a]x**2`` (see the threshold)."""
-    a, t2, h, small = _axis_and_angle(w)
-    s = np.sin(h)
+    h = 0.5 * tau
     with np.errstate(invalid="ignore", divide="ignore"):
-        b = s * s / h
-        c = 1.0 - s * np.cos(h) / h  # sin(tau)/tau = sin(h) cos(h)/h
-    beta = np.where(small, 0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0)), b)
-    gamma = np.where(small, 1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0)), c)
-    return a, beta, gamma
+        if inverse:
+            beta = np.negative(h)
+            gamma = np.tan(h)
+            np.divide(h, gamma, out=gamma)
+            np.subtract(1.0, gamma, out=gamma)
+        else:
+            s = np.sin(h)
+            gamma = np.cos(h)
+            gamma *= s
+            gamma /= h
+            np.subtract(1.0, gamma, out=gamma)
+            beta = np.multiply(s, s, out=s)
+            beta /= h
+    small = t2 < JACOBIAN_SERIES_MAX_ANGLE_SQ
+    if small.any():
+        s2 = t2[small]
+        if inverse:
+            beta[small] = -0.5
+            gamma[small] = 1.0 / 12.0 + s2 * (1.0 / 720.0 + s2 * (1.0 / 30240.0))
+        else:
+            beta[small] = 0.5 - s2 * (1.0 / 24.0 - s2 * (1.0 / 720.0))
+            gamma[small] = 1.0 / 6.0 - s2 * (1.0 / 120.0 - s2 * (1.0 / 5040.0))
+        tau[small] = 1.0
+    return w / tau, beta, gamma
 
 
-def _left_inverse_coefficients(w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(a, beta, gamma)`` with ``J_l(w)**-1 = I + beta [a]x + gamma [a]x**2``."""
-    a, t2, h, small = _axis_and_angle(w)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d = 1.0 - h / np.tan(h)  # (tau/2) cot(tau/2)
-    beta = np.where(small, -0.5, -h)
-    gamma = np.where(small, 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0)), d)
-    return a, beta, gamma
+def _apply(
+    a: FloatArray, beta: FloatArray, gamma: FloatArray, u: FloatArray, out: FloatArray
+) -> None:
+    """``out[:, i] = (u + beta (a x u) + gamma (a x (a x u)))_i``; ``a, u`` rows ``(3, n)``."""
+    c = _cross(*a, *u)
+    d = _cross(*a, *c)
+    for i in range(3):
+        t = np.multiply(beta, c[i], out=c[i])
+        t += np.multiply(gamma, d[i], out=d[i])
+        np.add(u[i], t, out=out[:, i])
 
 
-def _apply(a: FloatArray, beta: FloatArray, gamma: FloatArray, u: FloatArray) -> FloatArray:
-    """``u + beta (a x u) + gamma (a x (a x u))`` for ``(n, 3)`` arrays ``a, u``."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    u0, u1, u2 = u[:, 0], u[:, 1], u[:, 2]
-    c0, c1, c2 = _cross(a0, a1, a2, u0, u1, u2)
-    d0, d1, d2 = _cross(a0, a1, a2, c0, c1, c2)
-    out = np.empty_like(u)
-    out[:, 0] = u0 + (beta * c0 + gamma * d0)
-    out[:, 1] = u1 + (beta * c1 + gamma * d1)
-    out[:, 2] = u2 + (beta * c2 + gamma * d2)
-    return out
+def _apply_blocks(w: FloatArray, u: FloatArray, out: FloatArray, inverse: bool) -> None:
+    """``out = J_l(w) u`` (or ``J_l(w)**-1 u``) for ``(n, 3)`` arrays, block by block."""
+    for start in range(0, w.shape[0], _BLOCK):
+        stop = min(start + _BLOCK, w.shape[0])
+        a, beta, gamma = _coefficients(np.ascontiguousarray(w[start:stop].T), inverse)
+        _apply(a, beta, gamma, np.ascontiguousarray(u[start:stop].T), out[start:stop])
 
 
 def _matrix(a: FloatArray, beta: FloatArray, gamma: FloatArray) -> FloatArray:
     """``I + beta [a]x + gamma [a]x**2`` as ``(n, 3, 3)``, from ``[a]x**2 = a a^T - |a|**2 I``."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    s0, s1, s2 = a0 * a0, a1 * a1, a2 * a2
-    J = np.empty((a.shape[0], 3, 3))
+    s0, s1, s2 = a * a
+    J = np.empty((a.shape[1], 3, 3))
     J[:, 0, 0] = 1.0 - gamma * (s1 + s2)
     J[:, 1, 1] = 1.0 - gamma * (s0 + s2)
     J[:, 2, 2] = 1.0 - gamma * (s0 + s1)
     for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        sym = gamma * (a[:, i] * a[:, j])
-        skew = beta * a[:, k]
+        sym = gamma * (a[i] * a[j])
+        skew = beta * a[k]
         J[:, i, j] = sym - skew
         J[:, j, i] = sym + skew
     return J
+
+
+def _jacobian(w: ArrayLike, inverse: bool, right: bool) -> FloatArray:
+    """``J_l``, ``J_r``, or their inverses (``J_r(w) = J_l(-w)``), shape ``(..., 3, 3)``."""
+    flat, batch = _vectors(w, "w", 3)
+    a, beta, gamma = _coefficients(np.ascontiguousarray(flat.T), inverse)
+    if right:
+        np.negative(beta, out=beta)
+    return _matrix(a, beta, gamma).reshape(batch + (3, 3))
 
 
 def _vectors(w: ArrayLike, name: str, size: int) -> tuple[FloatArray, tuple[int, ...]]:
@@ -234,10 +259,15 @@ def exp_se3(xi: ArrayLike) -> FloatArray:
     """
     flat, batch = _vectors(xi, "xi", 6)
     v, w = flat[:, :3], flat[:, 3:]
-    T = np.zeros((flat.shape[0], 4, 4))
-    T[:, :3, :3] = exp_so3(w)
-    T[:, :3, 3] = _apply(*_left_coefficients(w), v)
+    n = flat.shape[0]
+    T = np.empty((n, 4, 4))
+    T[:, 3, :3] = 0.0
     T[:, 3, 3] = 1.0
+    ws = np.empty((13, min(n, _BLOCK)))
+    for start in range(0, n, _BLOCK):
+        stop = min(start + _BLOCK, n)
+        _exp_so3_block(w[start:stop], T[start:stop, :3, :3], ws, start, batch)
+    _apply_blocks(w, v, T[:, :3, 3], inverse=False)
     return T.reshape(batch + (4, 4))
 
 
@@ -256,18 +286,18 @@ def log_se3(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
     _check_homogeneous(T, "T", 1.0)
     batch = T.shape[:-2]
     flat = T.reshape(-1, 4, 4)
+    n = flat.shape[0]
+    out = np.empty((n, 6))
+    w = out[:, 3:]
     try:
-        w = log_so3(flat[:, :3, :3], tol=tol)
+        for start in range(0, n, _BLOCK):
+            stop = min(start + _BLOCK, n)
+            _log_so3_block(flat[start:stop, :3, :3], w[start:stop], start, batch, tol)
     except ValueError as err:
         message = str(err).replace("R must", "the rotation block T[..., :3, :3] must", 1)
-        if batch:  # log_so3 saw a flat batch: give the index in T's batch shape
-            flat_at = message.rsplit(" at batch index (", 1)
-            if len(flat_at) == 2:
-                index = int(flat_at[1].rstrip(",)"))
-                message = flat_at[0] + _at(index, batch)
         raise ValueError(message) from None
-    v = _apply(*_left_inverse_coefficients(w), flat[:, :3, 3])
-    return np.concatenate([v, w], axis=-1).reshape(batch + (6,))
+    _apply_blocks(w, flat[:, :3, 3], out[:, :3], inverse=True)
+    return out.reshape(batch + (6,))
 
 
 def adjoint_se3(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
@@ -301,8 +331,7 @@ def left_jacobian_so3(w: ArrayLike) -> FloatArray:
     ``J_l(w) = sum_n W**n/(n + 1)!``; series below ``JACOBIAN_SERIES_MAX_ANGLE_SQ``.
     ``J_l(w) = exp_so3(w) J_r(w)``. Shape ``(..., 3) -> (..., 3, 3)``.
     """
-    flat, batch = _vectors(w, "w", 3)
-    return _matrix(*_left_coefficients(flat)).reshape(batch + (3, 3))
+    return _jacobian(w, inverse=False, right=False)
 
 
 def right_jacobian_so3(w: ArrayLike) -> FloatArray:
@@ -311,9 +340,7 @@ def right_jacobian_so3(w: ArrayLike) -> FloatArray:
     The body angular velocity of ``R(t) = exp_so3(w(t))`` is ``w_b = J_r(w) dw/dt``.
     Shape ``(..., 3) -> (..., 3, 3)``.
     """
-    flat, batch = _vectors(w, "w", 3)
-    a, beta, gamma = _left_coefficients(flat)
-    return _matrix(a, -beta, gamma).reshape(batch + (3, 3))
+    return _jacobian(w, inverse=False, right=True)
 
 
 def left_jacobian_so3_inv(w: ArrayLike) -> FloatArray:
@@ -323,8 +350,7 @@ def left_jacobian_so3_inv(w: ArrayLike) -> FloatArray:
     ``JACOBIAN_SERIES_MAX_ANGLE_SQ``. ``J_l`` is singular at ``tau = 2 pi k``, ``k >= 1``; near
     there the entries grow like ``1/(tau - 2 pi k)``. Shape ``(..., 3) -> (..., 3, 3)``.
     """
-    flat, batch = _vectors(w, "w", 3)
-    return _matrix(*_left_inverse_coefficients(flat)).reshape(batch + (3, 3))
+    return _jacobian(w, inverse=True, right=False)
 
 
 def right_jacobian_so3_inv(w: ArrayLike) -> FloatArray:
@@ -333,6 +359,4 @@ def right_jacobian_so3_inv(w: ArrayLike) -> FloatArray:
     First-order composition: ``exp(a) exp(d) = exp(a + J_r(a)**-1 d + O(|d|**2))``.
     Shape ``(..., 3) -> (..., 3, 3)``.
     """
-    flat, batch = _vectors(w, "w", 3)
-    a, beta, gamma = _left_inverse_coefficients(flat)
-    return _matrix(a, -beta, gamma).reshape(batch + (3, 3))
+    return _jacobian(w, inverse=True, right=True)
