@@ -1,7 +1,10 @@
-"""Speed and accuracy of ``solutions.exp_so3`` / ``solutions.log_so3`` against SciPy's ``Rotation``.
+"""Speed and accuracy of ``solutions.exp_so3`` / ``solutions.log_so3`` against SciPy's ``Rotation``,
+and speed of ``solutions.exp_se3`` / ``solutions.log_se3`` against SciPy's ``RigidTransform``.
 
-Speed: rotations per second of both libraries on the same inputs, in the same run, the two timed
-alternately (so that a change of machine load hits both); the median of the runs is reported.
+Speed: rotations (or twists) per second of both libraries on the same inputs, in the same run,
+the two timed alternately (so that a change of machine load hits both); the median of the runs
+is reported. SciPy's exponential coordinates are ordered ``(w, v)``, ours ``(v, w)``: SciPy gets
+its inputs already in its order, and the reordering is not timed.
 
 Accuracy: the largest error per angle regime, against a reference written here at 50 significant
 digits with mpmath only:
@@ -27,9 +30,9 @@ from dataclasses import dataclass
 
 import mpmath
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import RigidTransform, Rotation
 
-from solutions import exp_so3, log_so3
+from solutions import exp_se3, exp_so3, log_se3, log_so3
 
 DPS = 50
 
@@ -44,6 +47,16 @@ def scipy_exp(w: np.ndarray) -> np.ndarray:
 
 def scipy_log(rot: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(rot).as_rotvec()
+
+
+def scipy_exp_se3(coords: np.ndarray) -> np.ndarray:
+    """SciPy's exponential of twists given in its ``(w, v)`` order."""
+    return RigidTransform.from_exp_coords(coords).as_matrix()
+
+
+def scipy_log_se3(tf: np.ndarray) -> np.ndarray:
+    """SciPy's logarithm, in its ``(w, v)`` order."""
+    return RigidTransform.from_matrix(tf).as_exp_coords()
 
 
 @dataclass
@@ -69,16 +82,25 @@ def _time_calls(f: Callable, x: np.ndarray, calls: int) -> float:
     return (time.perf_counter() - start) / calls
 
 
-def _compare(ours: Callable, theirs: Callable, x: np.ndarray, runs: int, calls: int):
-    ours(x), theirs(x)  # warm up (imports, caches, page faults of the outputs)
+def _compare(
+    ours: Callable,
+    theirs: Callable,
+    x: np.ndarray,
+    runs: int,
+    calls: int,
+    x_theirs: np.ndarray | None = None,
+):
+    """Median seconds per call of ``ours(x)`` and ``theirs(x_theirs)`` (default ``x``)."""
+    x_theirs = x if x_theirs is None else x_theirs
+    ours(x), theirs(x_theirs)  # warm up (imports, caches, page faults of the outputs)
     mine, scipy = [], []
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
         for run in range(runs):
-            pair = [(ours, mine), (theirs, scipy)]
-            for f, times in pair if run % 2 == 0 else pair[::-1]:
-                times.append(_time_calls(f, x, calls))
+            pair = [(ours, mine, x), (theirs, scipy, x_theirs)]
+            for f, times, arg in pair if run % 2 == 0 else pair[::-1]:
+                times.append(_time_calls(f, arg, calls))
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -93,19 +115,28 @@ def random_rotation_vectors(n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def speed(batches: list[int], runs: int, rng: np.random.Generator) -> list[Speed]:
-    """Median seconds per call of exp/log, ours and SciPy, per batch size."""
+    """Median seconds per call of exp/log of SO(3) and SE(3), ours and SciPy, per batch size."""
     results = []
     w_all = random_rotation_vectors(max(batches), rng)
     rot_all = scipy_exp(w_all)
-    for name, ours, theirs, data in (
-        ("exp_so3", exp_so3, scipy_exp, w_all),
-        ("log_so3", log_so3, scipy_log, rot_all),
+    # twists (v, w): the rotation vectors above, translations with normal entries (their own
+    # generator, so that the samples drawn from rng afterwards do not change)
+    v_all = np.random.default_rng(20261215).normal(size=w_all.shape)
+    xi_all = np.concatenate([v_all, w_all], axis=1)
+    xi_scipy = np.ascontiguousarray(np.concatenate([xi_all[:, 3:], xi_all[:, :3]], axis=1))
+    tf_all = exp_se3(xi_all)
+    for name, ours, theirs, data, data_scipy in (
+        ("exp_so3", exp_so3, scipy_exp, w_all, w_all),
+        ("log_so3", log_so3, scipy_log, rot_all, rot_all),
+        ("exp_se3", exp_se3, scipy_exp_se3, xi_all, xi_scipy),
+        ("log_se3", log_se3, scipy_log_se3, tf_all, tf_all),
     ):
         for batch in batches:
             x = data[0] if batch == 1 else data[:batch]
+            x_scipy = data_scipy[0] if batch == 1 else data_scipy[:batch]
             # 500 000 rotations per run (at least one call): 10 ... 100 ms of work
             calls = max(1, min(5000, 500_000 // batch))
-            mine, scipy = _compare(ours, theirs, x, runs, calls)
+            mine, scipy = _compare(ours, theirs, x, runs, calls, x_scipy)
             results.append(Speed(name, batch, mine, scipy, runs, calls))
     return results
 

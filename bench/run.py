@@ -32,7 +32,8 @@ import book_build  # noqa: E402
 import grading_cost  # noqa: E402
 import numerics  # noqa: E402
 
-EXP_GOAL, LOG_GOAL = 1.0, 2.0  # speed vs SciPy at 1e6 rotations
+# speed vs SciPy at 1e6 rotations or twists
+GOALS = {"exp_so3": 1.0, "log_so3": 2.0, "exp_se3": 3.0, "log_se3": 3.0}
 GOAL_BATCH = 10**6
 GRADING_GOAL, GRADING_GOAL_AT = 1.5, 50  # seconds per submission vs floor, at 50 submissions
 
@@ -106,7 +107,7 @@ def speed_table(results: list[numerics.Speed], allocation: float) -> list[str]:
     for r in results:
         goal = "-"
         if r.batch == GOAL_BATCH:
-            goal = _goal(r.ratio, EXP_GOAL if r.function == "exp_so3" else LOG_GOAL)
+            goal = _goal(r.ratio, GOALS[r.function])
         rows.append(
             [
                 r.function,
@@ -122,8 +123,11 @@ def speed_table(results: list[numerics.Speed], allocation: float) -> list[str]:
     runs = results[0].runs
     return [
         f"**Speed** (median of {runs} runs, the two libraries timed alternately on the same "
-        "random rotations, angles in [0, pi)); SciPy: `Rotation.from_rotvec(w).as_matrix()`, "
-        "`Rotation.from_matrix(R).as_rotvec()`; speed ratio = SciPy time / solutions time",
+        "random rotations, angles in [0, pi); twists: the same rotation vectors and translations "
+        "with normal entries); SciPy: `Rotation.from_rotvec(w).as_matrix()`, "
+        "`Rotation.from_matrix(R).as_rotvec()`, `RigidTransform.from_exp_coords(c).as_matrix()`, "
+        "`RigidTransform.from_matrix(T).as_exp_coords()` (its coordinates c = (w, v) prepared "
+        "untimed); speed ratio = SciPy time / solutions time",
         "",
         *table(
             [
@@ -131,8 +135,8 @@ def speed_table(results: list[numerics.Speed], allocation: float) -> list[str]:
                 "batch",
                 "solutions: µs per call",
                 "SciPy: µs per call",
-                "solutions: rotations/s",
-                "SciPy: rotations/s",
+                "solutions: elements/s",
+                "SciPy: elements/s",
                 "speed ratio (×)",
                 "goal (× SciPy at 1e6)",
             ],

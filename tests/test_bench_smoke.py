@@ -54,7 +54,7 @@ def test_results_file_names_the_machine_and_holds_the_printed_tables(smoke) -> N
 
 def test_speed_rows_for_both_functions_at_each_batch_size(smoke) -> None:
     table = rows(smoke["text"])
-    for function in ("exp_so3", "log_so3"):
+    for function in ("exp_so3", "log_so3", "exp_se3", "log_se3"):
         found = table.get(function, [])
         assert [r[1] for r in found] == ["1", "10", "100"], found
         for row in found:
