@@ -40,10 +40,9 @@ from solutions import (  # noqa: E402
     vee_se3,
 )
 
-settings.register_profile(
-    "solutions-se3", max_examples=100, deadline=None, derandomize=os.environ.get("CI") == "true"
-)
-settings.load_profile("solutions-se3")
+# Per test, not as a profile, so that the settings of the other test modules stay theirs; in CI
+# the examples are derandomized (a landing run must not depend on luck).
+SETTINGS = settings(max_examples=100, deadline=None, derandomize=os.environ.get("CI") == "true")
 
 
 def np_hat(w: np.ndarray) -> np.ndarray:
@@ -112,6 +111,7 @@ def _scale(xi: np.ndarray) -> float:
 # --- hat and vee ------------------------------------------------------------------------------
 
 
+@SETTINGS
 @given(twists(), arrays(np.float64, 3, elements=st.floats(-10, 10)))
 def test_hat_se3_layout_and_action(xi: np.ndarray, q: np.ndarray) -> None:
     X = hat_se3(xi)
@@ -122,6 +122,7 @@ def test_hat_se3_layout_and_action(xi: np.ndarray, q: np.ndarray) -> None:
     assert np.array_equal(vee_se3(X), xi)
 
 
+@SETTINGS
 @given(planar)
 def test_hat_se2_layout_and_vee(xi: np.ndarray) -> None:
     X = hat_se2(xi)
@@ -132,6 +133,7 @@ def test_hat_se2_layout_and_vee(xi: np.ndarray) -> None:
 # --- exp --------------------------------------------------------------------------------------
 
 
+@SETTINGS
 @given(twists())
 def test_exp_se3_is_expm_of_the_twist_matrix(xi: np.ndarray) -> None:
     T = exp_se3(xi)
@@ -146,6 +148,7 @@ def test_exp_se3_is_expm_of_the_twist_matrix(xi: np.ndarray) -> None:
     assert abs(np.linalg.det(R) - 1.0) <= 4e-15
 
 
+@SETTINGS
 @given(twists())
 def test_exp_se3_agrees_with_scipy_in_its_w_v_order(xi: np.ndarray) -> None:
     scipy_coords = np.concatenate([xi[3:], xi[:3]])
@@ -153,6 +156,7 @@ def test_exp_se3_agrees_with_scipy_in_its_w_v_order(xi: np.ndarray) -> None:
     assert np.allclose(exp_se3(xi), T_scipy, rtol=0, atol=1e-14 * _scale(xi))
 
 
+@SETTINGS
 @given(twists())
 def test_exp_se3_one_parameter_subgroup(xi: np.ndarray) -> None:
     lhs = exp_se3(0.75 * xi)
@@ -160,6 +164,7 @@ def test_exp_se3_one_parameter_subgroup(xi: np.ndarray) -> None:
     assert np.allclose(lhs, rhs, rtol=0, atol=1e-14 * _scale(xi))
 
 
+@SETTINGS
 @given(twists())
 def test_screw_axis_points_move_along_the_axis(xi: np.ndarray) -> None:
     """A pure screw ``v = h w`` moves the origin by ``h w`` (``V v = v`` along the axis)."""
@@ -169,6 +174,7 @@ def test_screw_axis_points_move_along_the_axis(xi: np.ndarray) -> None:
     assert np.allclose(T[:3, 3], v, rtol=0, atol=4e-15 * max(1.0, np.linalg.norm(v)))
 
 
+@SETTINGS
 @given(planar)
 def test_exp_se2_is_expm_of_the_twist_matrix(xi: np.ndarray) -> None:
     T = exp_se2(xi)
@@ -180,6 +186,7 @@ def test_exp_se2_is_expm_of_the_twist_matrix(xi: np.ndarray) -> None:
 # --- log --------------------------------------------------------------------------------------
 
 
+@SETTINGS
 @given(twists(max_angle=3.0))
 def test_log_se3_inverts_exp(xi: np.ndarray) -> None:
     got = log_se3(exp_se3(xi))
@@ -187,6 +194,7 @@ def test_log_se3_inverts_exp(xi: np.ndarray) -> None:
     assert np.linalg.norm(got[:3] - xi[:3]) <= 1e-14 * _scale(xi)
 
 
+@SETTINGS
 @given(
     arrays(np.float64, 4, elements=st.floats(-1, 1)),
     arrays(np.float64, 3, elements=st.floats(-1e3, 1e3)),
@@ -206,6 +214,7 @@ def test_exp_se3_inverts_log_and_agrees_with_scipy(q: np.ndarray, p: np.ndarray)
         assert np.allclose(xi, np.concatenate([theirs[3:], theirs[:3]]), atol=1e-12 * scale)
 
 
+@SETTINGS
 @given(planar)
 def test_log_se2_inverts_exp_and_stays_in_range(xi: np.ndarray) -> None:
     T = exp_se2(xi)
@@ -216,6 +225,7 @@ def test_log_se2_inverts_exp_and_stays_in_range(xi: np.ndarray) -> None:
         assert np.allclose(got, xi, rtol=0, atol=1e-12 * max(1.0, np.linalg.norm(xi[:2])))
 
 
+@SETTINGS
 @given(st.floats(-1e3, 1e3), st.floats(-10, 10), st.floats(-10, 10))
 def test_log_se2_angle_of_any_rotation(theta: float, px: float, py: float) -> None:
     """Large angles and both signs: theta = atan2(sin, cos) wrapped into (-pi, pi]."""
@@ -232,6 +242,7 @@ def test_log_se2_angle_of_any_rotation(theta: float, px: float, py: float) -> No
 rotation_vectors = st.builds(lambda a, t: a * t, unit_axes(), angles)
 
 
+@SETTINGS
 @given(rotation_vectors)
 def test_left_jacobian_is_the_series_sum_w_n_over_n_plus_1_factorial(w: np.ndarray) -> None:
     """``expm([[W, I], [0, 0]])`` has top-right block ``sum W**n/(n+1)! = J_l(w)``."""
@@ -243,6 +254,7 @@ def test_left_jacobian_is_the_series_sum_w_n_over_n_plus_1_factorial(w: np.ndarr
     )
 
 
+@SETTINGS
 @given(rotation_vectors)
 def test_jacobian_identities(w: np.ndarray) -> None:
     """``J_l = R J_r``, ``J_r(w) = J_l(-w)``, ``J_l J_l**-1 = I = J_r J_r**-1``."""
@@ -257,6 +269,7 @@ def test_jacobian_identities(w: np.ndarray) -> None:
     assert np.array_equal(right_jacobian_so3_inv(w), left_jacobian_so3_inv(-w))
 
 
+@SETTINGS
 @given(rotation_vectors.filter(lambda w: np.linalg.norm(w) < 3.0), unit_axes())
 def test_right_jacobian_gives_the_body_angular_velocity(w: np.ndarray, wdot: np.ndarray) -> None:
     """``R^T dR/dt = [J_r(w) dw/dt]x`` (central difference of SciPy's rotation)."""
@@ -288,6 +301,7 @@ def test_first_order_composition_error_is_second_order() -> None:
 # --- adjoint ----------------------------------------------------------------------------------
 
 
+@SETTINGS
 @given(twists(), twists())
 def test_adjoint_identity(g: np.ndarray, xi: np.ndarray) -> None:
     """``T hat(xi) T**-1 = hat(Ad_T xi)``, ``Ad_T = [[R, [p]x R], [0, R]]``."""
@@ -301,6 +315,7 @@ def test_adjoint_identity(g: np.ndarray, xi: np.ndarray) -> None:
     assert np.array_equal(Ad[:3, :3], T[:3, :3]) and np.array_equal(Ad[3:, 3:], T[:3, :3])
 
 
+@SETTINGS
 @given(twists(), twists())
 def test_adjoint_of_a_product(a: np.ndarray, b: np.ndarray) -> None:
     Ta, Tb = exp_se3(a), exp_se3(b)
@@ -319,6 +334,7 @@ def twist_batches(draw) -> np.ndarray:
     return np.array([draw(twists()) for _ in range(n)])
 
 
+@SETTINGS
 @given(twist_batches())
 def test_batch_equals_one_at_a_time_bit_for_bit(xis: np.ndarray) -> None:
     grid = xis.reshape(1, -1, 6)  # two batch axes
