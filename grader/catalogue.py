@@ -33,7 +33,9 @@ REQUIRED = ("grade_id", "function", "regime", "points", "hint")
 KNOWN = {
     *REQUIRED,
     *("kind", "generator", "seed", "params", "atol", "rtol", "either_sign", "book", "cases"),
+    *("part", "alternative"),
 }
+Part = tuple[int | slice, ...]
 
 
 class CatalogueError(ValueError):
@@ -61,6 +63,8 @@ class GradedTest:
     rtol: float = 0.0
     either_sign: bool | tuple[int, ...] = False
     cases: tuple[tuple[str, bool], ...] = ()
+    part: Part = ()
+    alternative: str | None = None
 
     def either_sign_mask(self, count: int) -> np.ndarray | None:
         """Per input, whether -expected is accepted too (None: for none)."""
@@ -71,6 +75,19 @@ class GradedTest:
         mask = np.zeros(count, dtype=bool)
         mask[list(self.either_sign)] = True
         return mask
+
+
+def _part(entry: dict, where: str) -> Part:
+    """``part``: per leading axis of a value, an index or a ``[start, stop]`` pair."""
+    found: list[int | slice] = []
+    for axis in entry.get("part", []):
+        if isinstance(axis, int) and not isinstance(axis, bool):
+            found.append(axis)
+        elif isinstance(axis, list) and len(axis) == 2 and all(type(a) is int for a in axis):
+            found.append(slice(*axis))
+        else:
+            raise CatalogueError(f"{where}: part must list indices or [start, stop] pairs")
+    return tuple(found)
 
 
 def _test(entry: dict, books: dict, where: str) -> GradedTest:
@@ -104,6 +121,8 @@ def _test(entry: dict, books: dict, where: str) -> GradedTest:
         rtol=float(entry.get("rtol", 0.0)),
         either_sign=tuple(either) if isinstance(either, list) else bool(either),
         cases=tuple((str(label), bool(want)) for label, want in entry.get("cases", ())),
+        part=_part(entry, where),
+        alternative=entry.get("alternative"),
     )
 
 
@@ -244,12 +263,18 @@ class Assignment:
                 results = results_of(payloads, test.grade_id, len(inputs), verdicts=False)
                 reference = self.reference(test.function)
                 expected = np.array([reference(x) for x in inputs])
+                alternatives = self.alternatives(test, inputs, expected)
+                if test.part:
+                    results, expected, alternatives = _parts(
+                        test.part, results, expected, alternatives
+                    )
                 found = grading.compare(
                     test.function,
                     test.regime,
                     inputs,
                     results,
                     expected,
+                    alternatives=alternatives,
                     atol=test.atol,
                     rtol=test.rtol,
                     either_sign=test.either_sign_mask(len(inputs)),
@@ -262,9 +287,38 @@ class Assignment:
         status = PASSED if found["passed"] else FAILED
         return verdict(test, status, **found)
 
+    def alternatives(
+        self, test: GradedTest, inputs: np.ndarray, expected: np.ndarray
+    ) -> list[np.ndarray | None] | None:
+        """Per input, the other value accepted besides the reference's (None: none), from the
+        generators' function ``test.alternative(input, expected)``; None without one."""
+        if test.alternative is None:
+            return None
+        other = getattr(self.generators, test.alternative, None)
+        if not callable(other):
+            raise CatalogueError(f"{test.grade_id}: no alternative {test.alternative!r}")
+        found = [other(x, e) for x, e in zip(inputs, expected, strict=True)]
+        return [None if a is None else np.asarray(a, dtype=float) for a in found]
+
     def pass_line(self, test: GradedTest) -> str:
         count = len(test.cases) if test.kind == VERDICTS else len(self.inputs[test.grade_id])
         return grading.pass_line(test.function, test.regime, count, test.kind == VERDICTS)
+
+
+def _parts(part: Part, results: list, expected: np.ndarray, alternatives) -> tuple:
+    """The declared part of every value, expected value and alternative; a value of the wrong
+    shape becomes a shape problem (against the whole expected shape)."""
+    index = tuple(part)
+    shape = expected.shape[1:]
+    parted = []
+    for value, found in results:
+        if found is None and np.shape(value) != shape:
+            text = f"returned an array of shape {np.shape(value)} (expected {shape})"
+            value, found = None, grading.problem("shape", text)
+        parted.append((value, found) if found is not None else (value[index], None))
+    if alternatives is not None:
+        alternatives = [None if a is None else a[index] for a in alternatives]
+    return parted, expected[(slice(None), *index)], alternatives
 
 
 def verdict(test: GradedTest, status: str, **fields) -> dict:

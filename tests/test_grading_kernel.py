@@ -347,7 +347,7 @@ def test_report_sends_each_result_or_problem_and_drops_what_the_function_prints(
     assert payload["results"][:3] == [
         [[1.0], None],
         [None, {"kind": "raised", "text": "raised ValueError: two", "error": "ValueError"}],
-        [None, {"kind": "not_finite", "text": "returned NaN or infinity"}],
+        [[None], None],  # NaN is sent as null; the grader's compare fails it
     ]
     assert payload["results"][3][1]["kind"] == "timeout"
     assert payload["results"][3][1]["text"].startswith("did not return within 0.3 s")

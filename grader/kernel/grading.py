@@ -253,7 +253,8 @@ def _guarded(func, arg, seconds: float, watched=None, quiet: bool = False):
 
 
 def _call(func, x, quiet: bool = False):
-    """Return (value, problem): func(x) as a finite float array, or what went wrong."""
+    """Return (value, problem): func(x) as a float array, or what went wrong. A value with NaN
+    or infinite entries is returned as it is: ``compare`` fails it, on the part it judges."""
 
     def as_array(arg):
         return np.asarray(func(arg), dtype=float)
@@ -263,8 +264,6 @@ def _call(func, x, quiet: bool = False):
     )
     if found is not None:
         return None, found
-    if not np.all(np.isfinite(value)):
-        return None, problem(NOT_FINITE, "returned NaN or infinity")
     return value, None
 
 
@@ -358,14 +357,15 @@ def outcome(name: str, regime: str, total: int, **fields) -> dict:
 
 def compare(
     name, regime, inputs, results, expected, *, atol, rtol=0.0, either_sign=None, hint="",
-    advice="write it yourself with NumPy",
+    advice="write it yourself with NumPy", alternatives=None,
 ) -> dict:  # fmt: skip
     """The outcome of these results (``outcome``): passed when every input passes.
 
     Input i passes when max |value_i - expected_i| <= atol + rtol * max |expected_i| (with
-    either_sign[i] true, -expected_i is accepted too), value_i has the expected shape and is
-    finite. A missing result (fewer results than inputs) fails. The message names the function,
-    the regime, the size of the error, the worst input and the hint.
+    either_sign[i] true, -expected_i is accepted too; with alternatives[i] not None, so is
+    alternatives[i], another representation of the same answer), value_i has the expected
+    shape and is finite. A missing result (fewer results than inputs) fails. The message names
+    the function, the regime, the size of the error, the worst input and the hint.
     """
     inputs = np.asarray(inputs, dtype=float)
     expected = np.asarray(expected, dtype=float)
@@ -398,6 +398,8 @@ def compare(
         error = float(np.max(np.abs(value - expected[i])))
         if either_sign is not None and either_sign[i]:
             error = min(error, float(np.max(np.abs(value + expected[i]))))
+        if alternatives is not None and alternatives[i] is not None:
+            error = min(error, float(np.max(np.abs(value - np.asarray(alternatives[i])))))
         allowed = atol + rtol * float(np.max(np.abs(expected[i])))
         if error > allowed:
             badness = error / allowed if allowed > 0 else np.inf
@@ -492,8 +494,15 @@ def check_verdicts(name, regime, func, cases, *, seconds=30.0, hint=""):
 # -- graded tests -------------------------------------------------------------------------------
 
 
+def _sendable(value) -> object:
+    """A value as nested lists for JSON: NaN and infinite entries become None (read back as
+    NaN by the grader)."""
+    value = np.asarray(value, dtype=float)
+    return np.where(np.isfinite(value), value, None).tolist()
+
+
 def _rows(results) -> list:
-    return [[None if v is None else np.asarray(v).tolist(), found] for v, found in results]
+    return [[None if v is None else _sendable(v), found] for v, found in results]
 
 
 def inputs_of(grade_id: str, path: str | None = None) -> np.ndarray:
