@@ -56,7 +56,7 @@ def hat_literal(w: np.ndarray) -> np.ndarray:
 
 
 def test_every_folder_with_a_catalogue_is_an_assignment() -> None:
-    assert assignment_folders(ROOT / "notebooks") == [FOLDER]
+    assert assignment_folders(ROOT / "notebooks") == [ROOT / "notebooks" / "se3-exp-log", FOLDER]
     assert not (ROOT / "notebooks" / "derivations" / "catalogue.toml").exists()
 
 
