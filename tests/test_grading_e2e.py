@@ -529,7 +529,7 @@ def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(course
     assert "log_so3: for generic rotations (angles 0.05 to pi - 0.05) the function did not " in (
         " ".join(endless.split())
     )
-    assert "return within 2 s (an endless loop?)" in " ".join(endless.split())
+    assert "return within 2 s of CPU time (an endless loop?)" in " ".join(endless.split())
 
 
 def test_students_validate_with_nbgrader(course, tmp_path) -> None:

@@ -136,8 +136,9 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_the_second_run_had_the_machine_busy(runs) -> None:
     busy = runs["busy"]
-    # the hogs got at least half a core between them for the whole run
-    assert busy["hog_seconds"] > 0.5 * busy["seconds"], busy["hog_seconds"]
+    # the hogs computed for at least a quarter of a core between them for the whole run (they
+    # get up to 2 cores on an idle machine, less when the machine is busy already)
+    assert busy["hog_seconds"] > 0.25 * busy["seconds"], busy["hog_seconds"]
 
 
 def test_every_honest_submission_keeps_every_point_on_a_busy_machine(runs) -> None:
