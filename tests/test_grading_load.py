@@ -156,7 +156,12 @@ def test_every_honest_submission_keeps_every_point_on_a_busy_machine(runs) -> No
 
 def test_the_only_finding_is_the_cut_output_both_times(runs) -> None:
     for run in (runs["as_it_is"], runs["busy"]):
-        faults = {student: run["students"][student]["faults"] for student in runs["students"]}
+        faults = {
+            student: [fault["text"] for fault in run["students"][student]["faults"]]
+            for student in runs["students"]
+        }
+        kinds = [fault["kind"] for fault in run["students"]["prints_a_lot"]["faults"]]
+        assert kinds == ["output_cut"]
         assert faults == {
             "correct": [],
             "prints_a_lot": ["output of hat_answer cut (too long)"],

@@ -26,7 +26,6 @@ off by noise ``e`` (1e-12 ... 1e-8) within ``10 e`` (``10 e max(1, |v|)`` for th
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import mpmath
@@ -34,8 +33,6 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # also under a bare `pytest`, not only `python -m pytest`
-    sys.path.insert(0, str(ROOT))
 
 from solutions import exp_se2, exp_se3, log_se2, log_se3  # noqa: E402
 

@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # also under a bare `pytest`, not only `python -m pytest`
-    sys.path.insert(0, str(ROOT))
 
 from solutions import (  # noqa: E402
     adjoint_se3,

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +20,6 @@ from scipy.linalg import expm
 from scipy.spatial.transform import RigidTransform, Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # also under a bare `pytest`, not only `python -m pytest`
-    sys.path.insert(0, str(ROOT))
 
 from solutions import (  # noqa: E402
     adjoint_se3,
