@@ -29,12 +29,16 @@ GENERATED = shutil.ignore_patterns(
 )
 
 
-def copy_course(dest: Path, *, with_solutions: bool = True) -> Path:
+def copy_course(
+    dest: Path, *, with_solutions: bool = True, assignments: tuple[str, ...] = (ASSIGNMENT,)
+) -> Path:
     """The grading part of the course in ``dest``: ``grader/`` (scripts, configuration,
-    sandbox) without anything generated, the exercise source and ``solutions/`` (the grader
-    computes the expected values with it; the sandbox keeps it from the submissions)."""
+    sandbox) without anything generated, the sources of the assignments named and
+    ``solutions/`` (the grader computes the expected values with it; the sandbox keeps it from
+    the submissions)."""
     shutil.copytree(ROOT / "grader", dest / "grader", ignore=GENERATED)
-    shutil.copytree(ROOT / "notebooks" / ASSIGNMENT, dest / "notebooks" / ASSIGNMENT)
+    for name in assignments:
+        shutil.copytree(ROOT / "notebooks" / name, dest / "notebooks" / name)
     if with_solutions:
         shutil.copytree(ROOT / "solutions", dest / "solutions", ignore=GENERATED)
     return dest
