@@ -17,6 +17,8 @@ exclude_patterns:
   - solutions/**
   - notebooks/so3-exp-log
   - notebooks/so3-exp-log/**
+  - notebooks/se3-exp-log
+  - notebooks/se3-exp-log/**
   - tests
   - tests/**
   - bench
@@ -37,6 +39,7 @@ execute:
   stderr_output: show
   exclude_patterns:
     - notebooks/so3-exp-log/*
+    - notebooks/se3-exp-log/*
 
 parse:
   myst_enable_extensions:

@@ -104,7 +104,8 @@ def test_toc_lists_every_page_and_derivation_notebook() -> None:
         assert f"book/{page}" in files, f"book/{page} is missing from _toc.yml"
     for name in DERIVATIONS:
         assert f"notebooks/derivations/{name}" in files, f"{name} is missing from _toc.yml"
-    assert not [f for f in files if "so3-exp-log" in f], "the exercise source is in the toc"
+    exercises = ("so3-exp-log", "se3-exp-log")
+    assert not [f for f in files if any(e in f for e in exercises)], "an exercise is in the toc"
 
 
 def test_config_is_strict_cached_and_offline() -> None:
@@ -114,7 +115,15 @@ def test_config_is_strict_cached_and_offline() -> None:
     assert config["execute"]["allow_errors"] is False
     assert config["execute"]["timeout"] > 0
     excluded = config["exclude_patterns"]
-    for folder in ["grader", "solutions", "notebooks/so3-exp-log", ".venv", "tests", "bench"]:
+    for folder in [
+        "grader",
+        "solutions",
+        "notebooks/so3-exp-log",
+        "notebooks/se3-exp-log",
+        ".venv",
+        "tests",
+        "bench",
+    ]:
         assert folder in excluded, f"{folder} is not excluded from the book"
     assert "sphinx-mathjax-offline" in config["sphinx"]["extra_extensions"]
     assert "sphinx_proof" in config["sphinx"]["extra_extensions"]
@@ -247,8 +256,9 @@ def test_build_contains_every_page_and_no_exercise() -> None:
         assert (ROOT / "notebooks" / "derivations" / f"{name}.md").is_file(), name
         built = HTML / "notebooks" / "derivations" / f"{name}.html"
         assert built.is_file(), f"derivation notebook {name} is not in the book"
-    leaked = [p for p in HTML.rglob("*") if "so3_exp_log" in p.name or "so3-exp-log" in p.name]
-    assert not leaked, f"the exercise is in the built book: {leaked}"
+    names = ("so3_exp_log", "so3-exp-log", "se3_exp_log", "se3-exp-log")
+    leaked = [p for p in HTML.rglob("*") if any(name in p.name for name in names)]
+    assert not leaked, f"an exercise is in the built book: {leaked}"
     assert (HTML / "_static" / "mathjax" / "tex-chtml.js").is_file()
     fonts = list((HTML / "_static" / "mathjax" / "output" / "chtml" / "fonts").rglob("*.woff"))
     assert fonts, "MathJax fonts are not served locally"
