@@ -1,7 +1,7 @@
 """Benchmarks of the course: reference module vs SciPy (speed, accuracy), grading cost, book build.
 
-    .venv/bin/python bench/run.py                  full run (minutes), writes bench/RESULTS.md
-    .venv/bin/python bench/run.py --smoke -o X.md  tiny sizes (under a minute), smoke test
+    .venv/bin/python -m bench.run                  full run (minutes), writes bench/RESULTS.md
+    .venv/bin/python -m bench.run --smoke -o X.md  tiny sizes (under a minute), smoke test
     options: --skip-grading, --skip-book, --submissions 1,10,50, --batches 1,1000,1000000
 
 Prints the tables (one markdown block) and writes them, with the machine they ran on, to the

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import nbformat
 
+from grader.selfcheck import answer_cells
+
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
 
@@ -43,11 +45,7 @@ def copy_course(dest: Path, *, with_solutions: bool = True) -> Path:
 def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
     """The source notebook's answers by cell id, without the solution delimiters (what a
     student types)."""
-    return {
-        cell.id: "\n".join(line for line in cell.source.splitlines() if "### " not in line)
-        for cell in source.cells
-        if cell.metadata.get("nbgrader", {}).get("solution")
-    }
+    return answer_cells(source)
 
 
 def wait_until(predicate: Callable[[], object], seconds: float = 30.0) -> bool:
