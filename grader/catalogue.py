@@ -180,6 +180,24 @@ class Assignment:
         """The inputs of every test of values, by grade id (made once)."""
         return {t.grade_id: self.make_inputs(t) for t in self.tests if t.kind == VALUES}
 
+    def check_inputs(self) -> None:
+        """Make every test's inputs and check them (finite numbers, one input per row): a
+        broken generator is a CatalogueError that names the test, before anything is graded."""
+        for test in self.tests:
+            if test.kind != VALUES:
+                continue
+            try:
+                inputs = self.make_inputs(test)
+            except CatalogueError:
+                raise
+            except Exception as error:  # the generator's own bug, named
+                raise CatalogueError(
+                    f"{test.grade_id}: generator {test.generator!r} failed: "
+                    f"{type(error).__name__}: {error}"
+                ) from error
+            if not np.all(np.isfinite(inputs)):
+                raise CatalogueError(f"{test.grade_id}: the generator made NaN or infinity")
+
     def write_inputs(self, path: Path) -> None:
         """The inputs file the kernel's graded tests read (grading.INPUTS_FILE)."""
         with open(path, "wb") as handle:

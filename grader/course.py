@@ -126,6 +126,7 @@ class Course:
         try:
             catalogue = self.assignment(assignment)
             notebook = nbformat.read(source / f"{catalogue.notebook}.ipynb", as_version=4)
+            catalogue.check_inputs()
         except (CatalogueError, OSError) as error:
             print(f"release of {assignment} failed: {error}", file=sys.stderr)
             return 1
@@ -175,6 +176,7 @@ class Course:
         try:
             catalogue = self.assignment(assignment)
             student_version = nbformat.read(released / f"{catalogue.notebook}.ipynb", 4)
+            catalogue.check_inputs()
         except (CatalogueError, OSError) as error:
             print(f"cannot grade {assignment}: {error}", file=sys.stderr)
             return 1

@@ -381,3 +381,21 @@ def test_the_kernel_gets_exactly_the_catalogues_inputs_and_a_stale_release_is_re
     assert assignment.mismatches(stale, calls=False) == [
         "exp_so3_tiny: 1 points in the notebook, 2 here"
     ]
+
+
+def test_a_broken_generator_is_named_before_anything_is_graded(tmp_path) -> None:
+    for name in ("catalogue.toml", "generators.py"):
+        (tmp_path / name).write_text((FOLDER / name).read_text())
+    Assignment.load(tmp_path).check_inputs()  # the course's own generators are fine
+    text = (FOLDER / "catalogue.toml").read_text()
+    (tmp_path / "catalogue.toml").write_text(
+        text.replace("params = { count = 12, scales = [0.1, 1.0, 7.0] }", "params = { n = 12 }", 1)
+    )
+    with pytest.raises(CatalogueError, match=r"hat_generic: generator 'scaled_vectors' failed"):
+        Assignment.load(tmp_path).check_inputs()
+    (tmp_path / "catalogue.toml").write_text(text.replace('generator = "given"', 'generator = "x"'))
+    with pytest.raises(CatalogueError, match="hat_special: no generator 'x'"):
+        Assignment.load(tmp_path).check_inputs()
+    (tmp_path / "catalogue.toml").write_text(text.replace("[0, 0, 0], [1, 0, 0]", "[nan, 0, 0]"))
+    with pytest.raises(CatalogueError, match="hat_special: the generator made NaN"):
+        Assignment.load(tmp_path).check_inputs()
