@@ -29,6 +29,7 @@ from grader.kernel import grading
 CATALOGUE = "catalogue.toml"
 VALUES, VERDICTS = "values", "verdicts"
 PASSED, FAILED, REJECTED, ERROR = "passed", "failed", "rejected", "error"
+RESULTS_REJECTED = "results rejected"  # the failure of a rejected verdict
 REQUIRED = ("grade_id", "function", "regime", "points", "hint")
 KNOWN = {
     *REQUIRED,
@@ -61,6 +62,8 @@ class GradedTest:
     rtol: float = 0.0
     either_sign: bool | tuple[int, ...] = False
     cases: tuple[tuple[str, bool], ...] = ()
+    book: str | None = None  # the chapter the hint points to, as [books] names it
+    book_page: str | None = None  # its page in the repository, e.g. book/so3.md
 
     def either_sign_mask(self, count: int) -> np.ndarray | None:
         """Per input, whether -expected is accepted too (None: for none)."""
@@ -104,7 +107,15 @@ def _test(entry: dict, books: dict, where: str) -> GradedTest:
         rtol=float(entry.get("rtol", 0.0)),
         either_sign=tuple(either) if isinstance(either, list) else bool(either),
         cases=tuple((str(label), bool(want)) for label, want in entry.get("cases", ())),
+        book=books[book] if book else None,
+        book_page=_page_of(books[book]) if book else None,
     )
+
+
+def _page_of(chapter: str) -> str | None:
+    """The page of a chapter of [books], the path in backquotes (`book/so3.md`), if any."""
+    found = re.search(r"`([\w./-]+\.(?:md|ipynb))`", chapter)
+    return found.group(1) if found else None
 
 
 @dataclass
@@ -258,7 +269,9 @@ class Assignment:
                 )
         except RejectedResultsError as problem:
             message = rejection(test, problem)
-            return verdict(test, REJECTED, message=message, public_message=message)
+            return verdict(
+                test, REJECTED, message=message, public_message=message, failure=RESULTS_REJECTED
+            )
         status = PASSED if found["passed"] else FAILED
         return verdict(test, status, **found)
 
@@ -279,6 +292,9 @@ def verdict(test: GradedTest, status: str, **fields) -> dict:
         kind=test.kind,
         max_points=test.points,
         status=status,
+        hint=test.hint,
+        book=test.book,
+        book_page=test.book_page,
     )
     record.pop("passed", None)
     return record

@@ -491,7 +491,7 @@ class CompareResults(_AssignmentPreprocessor):
         errors = [o for o in kept if o.output_type == "error"]
         if errors:  # the cell failed in the kernel: 0 points, its own error says why
             what = f"{test.grade_id}: the cell raised {errors[0].ename}; 0 points"
-            found = _verdict_of(test, ERROR, what)
+            found = _verdict_of(test, ERROR, what, failure=f"cell raised {errors[0].ename}")
         else:
             found = assignment.judge(test, payloads)
         _record(resources)["cells"][test.grade_id] = found
@@ -516,8 +516,8 @@ class CompareResults(_AssignmentPreprocessor):
             cell.outputs.append(_error("CheckError", found["message"]))
 
 
-def _verdict_of(test, status: str, message: str) -> dict:
-    return verdict(test, status, message=message, public_message=message)
+def _verdict_of(test, status: str, message: str, failure: str | None = None) -> dict:
+    return verdict(test, status, message=message, public_message=message, failure=failure)
 
 
 def _is_verdict(output: NotebookNode) -> bool:

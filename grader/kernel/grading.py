@@ -50,6 +50,29 @@ RAISED, TIMEOUT, SHORTCUT, NOT_FINITE = "raised", "timeout", "shortcut", "not_fi
 PROBLEM_KINDS = (RAISED, TIMEOUT, SHORTCUT, NOT_FINITE)
 PROFILER_OFF = "sys.setprofile"
 MISSING = {"kind": "missing", "text": "was not called"}  # fewer results than inputs
+# What kind of failure a failed check had (its worst input), as data for the class report:
+# ``failure`` of an outcome is one of these, or "raised <ExceptionType>".
+ABOVE_TOLERANCE, NAN_OR_INF, WRONG_SHAPE, TIMED_OUT = (
+    "error above tolerance",
+    "NaN or infinity",
+    "wrong shape",
+    "timed out",
+)
+NOT_CALLED, NOT_AN_ARRAY, USES_SHORTCUT, WRONG_VERDICT = (
+    "not called",
+    "not an array",
+    "library shortcut",
+    "wrong verdict",
+)
+_FAILURE_OF_PROBLEM = {
+    TIMEOUT: TIMED_OUT,
+    SHORTCUT: USES_SHORTCUT,
+    NOT_FINITE: NAN_OR_INF,
+    "shape": WRONG_SHAPE,
+    "missing": NOT_CALLED,
+    "not_array": NOT_AN_ARRAY,
+    "wrong": WRONG_VERDICT,
+}
 
 
 class CheckError(AssertionError):
@@ -319,6 +342,13 @@ def _fill(text: str) -> str:
     return textwrap.fill(text, LINE_WIDTH)
 
 
+def failure_of(found: dict) -> str:
+    """The kind of failure of a problem of one call, e.g. "timed out", "raised ValueError"."""
+    if found.get("kind") == RAISED:
+        return f"raised {found.get('error') or 'an exception'}"
+    return _FAILURE_OF_PROBLEM.get(str(found.get("kind")), str(found.get("kind")))
+
+
 def _said(found: dict, public: bool) -> str:
     """A problem in words; public leaves out the text of the student's own exception."""
     if public and found.get("kind") == RAISED and found.get("error"):
@@ -349,6 +379,7 @@ def outcome(name: str, regime: str, total: int, **fields) -> dict:
         "allowed": None,
         "worst_input": None,
         "failing": 0,
+        "failure": None,
         "total": total,
         "findings": [],
     }
@@ -379,8 +410,10 @@ def compare(
             return outcome(
                 name, regime, len(inputs), passed=False, message=message,
                 public_message=message, failing=len(inputs), findings=findings,
+                failure=USES_SHORTCUT,
             )  # fmt: skip
-    failures = []  # (badness, what happened, what the feedback may say, input index, error)
+    failures = []  # (badness, what happened, what the feedback may say, input index, error,
+    # kind of failure)
     for i in range(len(inputs)):
         value, found = results[i] if i < len(results) else (None, MISSING)
         if found is None:
@@ -393,7 +426,7 @@ def compare(
         if found is not None:
             what = f"the function {_said(found, public=False)}"
             public = f"the function {_said(found, public=True)}"
-            failures.append((np.inf, what, public, i, None))
+            failures.append((np.inf, what, public, i, None, failure_of(found)))
             continue
         error = float(np.max(np.abs(value - expected[i])))
         if either_sign is not None and either_sign[i]:
@@ -402,10 +435,10 @@ def compare(
         if error > allowed:
             badness = error / allowed if allowed > 0 else np.inf
             what = f"the result is off by {error:.2g} (allowed {allowed:.1g})"
-            failures.append((badness, what, what, i, (error, allowed)))
+            failures.append((badness, what, what, i, (error, allowed), ABOVE_TOLERANCE))
     if not failures:
         return outcome(name, regime, len(inputs), findings=findings)
-    _badness, what, public, i, sizes = max(failures, key=lambda failure: failure[0])
+    _badness, what, public, i, sizes, kind = max(failures, key=lambda failure: failure[0])
 
     def said(what: str) -> str:
         summary = f"{name}: {regime} {what} ({len(failures)} of {len(inputs)} inputs fail)."
@@ -414,7 +447,7 @@ def compare(
     return outcome(
         name, regime, len(inputs), passed=False, message=said(what), public_message=said(public),
         error=None if sizes is None else sizes[0], allowed=None if sizes is None else sizes[1],
-        worst_input=inputs[i].tolist(), failing=len(failures), findings=findings,
+        worst_input=inputs[i].tolist(), failing=len(failures), findings=findings, failure=kind,
     )  # fmt: skip
 
 
@@ -424,7 +457,7 @@ def compare_verdicts(name, regime, labels, results, expected, *, hint="") -> dic
     ``results[i]`` is ``(value, problem)`` for the case ``labels[i]``; a value that is not the
     bool ``expected[i]`` (a string stands for a value of another type) fails.
     """
-    wrong, public = [], []
+    wrong, public, kinds = [], [], []
     for i, (label, want) in enumerate(zip(labels, expected, strict=True)):
         value, found = results[i] if i < len(results) else (None, MISSING)
         if found is None and value is not want:
@@ -432,6 +465,7 @@ def compare_verdicts(name, regime, labels, results, expected, *, hint="") -> dic
             found = problem("wrong", f"returned {shown} (expected {want})")
         if found is not None:
             wrong.append(f"for {label} the function {_said(found, public=False)}")
+            kinds.append(failure_of(found))
             public.append(f"for {label} the function {_said(found, public=True)}")
     if not wrong:
         return outcome(name, regime, len(labels), kind="verdicts", findings=findings_of(results))
@@ -442,6 +476,7 @@ def compare_verdicts(name, regime, labels, results, expected, *, hint="") -> dic
     return outcome(
         name, regime, len(labels), kind="verdicts", passed=False, message=said(wrong),
         public_message=said(public), failing=len(wrong), findings=findings_of(results),
+        failure=kinds[0],
     )  # fmt: skip
 
 
