@@ -4,6 +4,8 @@
     python -m grader.course autograde [assignment]  grade grader/submitted/<student>/<a>/
     python -m grader.course feedback  [assignment]  HTML -> grader/feedback/<student>/<a>/
     python -m grader.course grades    [assignment]  grader/grades.csv, grades-by-question.csv
+                                                    (then the class reports)
+    python -m grader.course report    [assignment]  grader/reports/class-<a>.html and .json
 
 Without an assignment, each command acts on every assignment: every folder under
 ``notebooks/`` with a ``catalogue.toml`` (``grader.catalogue``).
@@ -18,7 +20,9 @@ student it names tampering with read-only or test cells, faults (kernel death, t
 output, errors outside the tests) and library shortcuts, and writes all of it to
 ``grader/reports/autograde-<assignment>.json`` and ``.txt`` (rewritten after every student),
 with the verdict of every graded cell as the grader recorded it (``safeguards.record_path``).
-``grades`` reads that report; nothing re-inspects a submission after autograde.
+``grades`` reads that report; nothing re-inspects a submission after autograde. ``report``
+writes the class report of each assignment from the gradebook and that report
+(``grader.report``).
 ``--student NAME`` (repeatable) grades only those students.
 """
 
@@ -47,8 +51,10 @@ from sqlalchemy.exc import SAWarning
 from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
+from grader import report as class_report
 from grader import safeguards
 from grader.catalogue import REJECTED, Assignment, CatalogueError, assignment_folders
+from grader.feedback import copy_mathjax
 
 GRADER = Path(__file__).resolve().parent
 GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
@@ -379,6 +385,80 @@ class Course:
         text_path.write_text("\n".join(lines) + "\n")
         return [json_path, text_path]
 
+    def class_data(self, assignment: str) -> class_report.ClassData:
+        """What the class report reads: the graded questions (gradebook and catalogue) and,
+        for every student of the gradebook, the status, the scores by grade id and what
+        autograde recorded."""
+        path = self.report_path(assignment)
+        recorded = json.loads(path.read_text()).get("students", {}) if path.is_file() else {}
+        try:
+            catalogue = self.assignment(assignment)
+        except CatalogueError:
+            catalogue = None
+        questions, students = [], []
+        with self.gradebook() as gb:
+            notebooks = gb.find_assignment(assignment).notebooks
+            several = len(notebooks) > 1
+            for notebook in notebooks:
+                for cell in notebook.grade_cells:
+                    if not cell.max_score:
+                        continue
+                    test = catalogue.test(cell.name) if catalogue else None
+                    questions.append(
+                        class_report.Question(
+                            grade_id=f"{notebook.name}: {cell.name}" if several else cell.name,
+                            max_score=float(cell.max_score),
+                            function=test.function if test else "",
+                            regime=test.regime if test else "",
+                            book=test.book if test else None,
+                            book_page=test.book_page if test else None,
+                        )
+                    )
+            names = [nb.name for nb in notebooks]
+            scores_by_student: dict[str, dict[str, float]] = {}
+            for submission in gb.assignment_submissions(assignment):
+                scores = scores_by_student.setdefault(submission.student.id, {})
+                for submitted in submission.notebooks:
+                    for grade in submitted.grades:
+                        key = f"{submitted.name}: {grade.name}" if several else grade.name
+                        scores[key] = float(grade.score or 0)
+            student_ids = sorted(s.id for s in gb.students)
+        submitted = self.folder("submitted")
+        autograded = self.folder("autograded")
+        for student in student_ids:
+            if not (submitted / student / assignment).is_dir():
+                status = MISSING
+            elif names and all(
+                (autograded / student / assignment / f"{n}.ipynb").is_file() for n in names
+            ):
+                status = GRADED
+            else:
+                status = UNGRADED
+            entry = recorded.get(student, {})
+            if status == GRADED and entry.get("status") == UNGRADED:
+                status = UNGRADED  # the last autograde run failed on it
+            students.append(
+                class_report.Student(
+                    student_id=student,
+                    status=status,
+                    scores=scores_by_student.get(student, {}),
+                    entry=entry,
+                )
+            )
+        return class_report.ClassData(assignment, questions, students)
+
+    def report(self, assignment: str) -> int:
+        """The class report: grader/reports/class-<assignment>.html and .json."""
+        with self.gradebook() as gb:
+            try:
+                gb.find_assignment(assignment)
+            except MissingEntry:
+                print(f"{assignment} is not in the gradebook: no report", file=sys.stderr)
+                return 1
+        paths = class_report.write(self.class_data(assignment), GRADER / "reports")
+        print(f"class report: {', '.join(_shown(p, self.root) for p in paths)}")
+        return 0
+
     def feedback(self, assignment: str) -> int:
         """Feedback HTML for every autograded submission (hidden tests stripped by the config)."""
         students = [
@@ -388,6 +468,7 @@ class Course:
         for student in students:
             result = self.api.generate_feedback(assignment, student, force=True)
             if result["success"]:
+                copy_mathjax(self.folder("feedback") / student / assignment)
                 print(f"{student}: feedback written")
             else:
                 failed.append(student)
@@ -446,7 +527,10 @@ class Course:
             )
             writer.writerows(rows)
         print(f"wrote {totals.relative_to(self.root)} and {by_question.relative_to(self.root)}")
-        return 0
+        status = 0
+        for name in assignments:
+            status |= self.report(name)
+        return status
 
 
 def _score(score: float | None, status: str) -> str:
@@ -523,7 +607,7 @@ def _put_own_scripts_on_path() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Instructor commands of the course.")
-    parser.add_argument("command", choices=["release", "autograde", "feedback", "grades"])
+    parser.add_argument("command", choices=["release", "autograde", "feedback", "grades", "report"])
     parser.add_argument(
         "assignment",
         nargs="?",
