@@ -17,6 +17,7 @@ course root is the repository root, so paths below are relative to it. Environme
 import os
 from pathlib import Path
 
+import nbgrader
 from nbconvert.preprocessors import ClearMetadataPreprocessor, CSSHTMLHeaderPreprocessor
 from nbgrader.preprocessors import (
     AssignLatePenalties,
@@ -36,6 +37,7 @@ c = get_config()  # noqa: F821 (provided by traitlets when it loads this file)
 GRADER = Path(__file__).resolve().parent
 ROOT = GRADER.parent
 
+from grader.feedback import FeedbackSummary  # noqa: E402 (after get_config, as below)
 from grader.safeguards import (  # noqa: E402 (after get_config, as traitlets loads this file)
     ClearHiddenTestsOfTestCells,
     CompareResults,
@@ -136,8 +138,19 @@ c.GenerateFeedback.preprocessors = [
     ClearHiddenTestsOfTestCells,
     FeedbackOutputs,
     GetGrades,
+    FeedbackSummary,
     CSSHTMLHeaderPreprocessor,
 ]
+# The page: nbgrader's feedback template extended (grader/templates/course_feedback): a summary
+# from the verdicts at the top (FeedbackSummary) instead of nbgrader's list of test cells, no
+# read-only code cells, MathJax from the copy next to the page (course.py feedback) instead of
+# a CDN. SO3_BOOK_URL: where students read the book (the hints link to its chapters).
+c.HTMLExporter.template_name = "course_feedback"
+c.HTMLExporter.extra_template_basedirs = [
+    str(Path(nbgrader.__file__).parent / "server_extensions" / "formgrader" / "templates"),
+    str(GRADER / "templates"),
+]
+c.FeedbackSummary.record_directory = str(RECORDS)
 
 # The grading sandbox (grader/sandbox/, see its README): every submission runs in the sandboxed
 # kernel (no network, no view of the course folders, resource limits). SO3_SANDBOX=0 switches it

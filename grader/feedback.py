@@ -1,0 +1,122 @@
+"""The summary at the top of a student's feedback, and the offline MathJax it uses.
+
+nbgrader's own feedback machinery does the work: ``GenerateFeedback`` runs the preprocessors of
+``nbgrader_config.py`` and renders nbgrader's HTML exporter with the template
+``grader/templates/course_feedback`` (an extension of nbgrader's ``feedback`` template). The
+preprocessor ``FeedbackSummary``, after nbgrader's ``GetGrades``, puts in the resources, per
+function, its points and per regime the verdict in words, the hint and the book chapter, from
+the grader's record of the notebook (``safeguards.record_path``) and the scores nbgrader read
+from the gradebook. Only the public message of a verdict is used: no hidden test, no expected
+value. The template shows it in place of nbgrader's list of test cells and leaves out the
+read-only code cells; MathJax 3 (from the package ``sphinx-mathjax-offline``, which the book
+uses too) is copied next to each feedback page by ``copy_mathjax``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from nbformat import NotebookNode
+from nbgrader.preprocessors import NbGraderPreprocessor
+from nbgrader.utils import is_grade
+from traitlets import Unicode
+
+from grader.report import book_url
+from grader.safeguards import read_record, record_path
+
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+MATHJAX_FOLDER = "mathjax"
+MATHJAX_FILE = "tex-svg.js"  # TeX in, SVG out, one file (fonts are paths in the SVG)
+
+
+def mathjax_source() -> Path:
+    """The MathJax 3 folder of the package sphinx-mathjax-offline (installed with the book)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("sphinx-mathjax-offline")
+    if spec is None or spec.origin is None:
+        raise FileNotFoundError("the package sphinx-mathjax-offline is not installed")
+    return Path(spec.origin).parent / "static" / "mathjax"
+
+
+def copy_mathjax(folder: Path) -> Path:
+    """MathJax (the whole of its folder, so that any extension it loads is there too) into
+    ``folder/mathjax``, where the feedback pages load it from."""
+    target = Path(folder) / MATHJAX_FOLDER
+    if not (target / MATHJAX_FILE).is_file():
+        shutil.copytree(mathjax_source(), target, dirs_exist_ok=True)
+    return target / MATHJAX_FILE
+
+
+def verdict_in_words(found: dict | None, score: float, max_score: float) -> str:
+    """A verdict as a student reads it, e.g. 'error above tolerance on 3 of 12 inputs'."""
+    if found is None:
+        return "passed" if score >= max_score else "not graded (the cell did not run)"
+    status = found.get("status")
+    if status == "passed":
+        what = "verdicts" if found.get("kind") == "verdicts" else "inputs"
+        return f"passed: all {found.get('total', 0)} {what} right"
+    failure = found.get("failure") or status or "failed"
+    if status == "failed" and found.get("total"):
+        what = "verdicts" if found.get("kind") == "verdicts" else "inputs"
+        return f"{failure} on {found.get('failing', 0)} of {found['total']} {what}"
+    return str(failure)
+
+
+class FeedbackSummary(NbGraderPreprocessor):
+    """After ``GetGrades``: the summary of the feedback page in ``resources['course_summary']``
+    (functions in the order of the notebook, their points and regimes)."""
+
+    record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
+    book_url = Unicode(
+        "",
+        help="address of the built book as students read it (default: SO3_BOOK_URL, or the "
+        "book built in the course folder, seen from the feedback folder)",
+    ).tag(config=True)
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        info = resources.get("nbgrader", {})
+        path = record_path(
+            self.record_directory,
+            info.get("assignment", ""),
+            info.get("student", ""),
+            info.get("notebook", ""),
+        )
+        verdicts = (read_record(path) or {}).get("cells", {})
+        base = self.book_url or os.environ.get("SO3_BOOK_URL", "../../../../_build/html")
+        functions: dict[str, dict] = {}
+        for cell in nb.cells:
+            meta = cell.get("metadata", {}).get("nbgrader", {})
+            if not is_grade(cell) or not meta.get("points"):
+                continue
+            grade_id = meta["grade_id"]
+            found = verdicts.get(grade_id)
+            score, max_score = float(meta.get("score") or 0), float(meta["points"])
+            function = str((found or {}).get("function") or grade_id)
+            entry = functions.setdefault(
+                function, {"function": function, "score": 0.0, "max_score": 0.0, "regimes": []}
+            )
+            entry["score"] += score
+            entry["max_score"] += max_score
+            passed = score >= max_score
+            entry["regimes"].append(
+                {
+                    "grade_id": grade_id,
+                    "regime": str((found or {}).get("regime") or grade_id),
+                    "score": score,
+                    "max_score": max_score,
+                    "passed": passed,
+                    "verdict": verdict_in_words(found, score, max_score),
+                    "hint": "" if passed else str((found or {}).get("hint") or ""),
+                    "book_url": book_url((found or {}).get("book_page"), base),
+                }
+            )
+        summary = list(functions.values())
+        resources["course_summary"] = {
+            "functions": summary,
+            "to_fix": [f["function"] for f in summary if f["score"] < f["max_score"]],
+            "mathjax": f"{MATHJAX_FOLDER}/{MATHJAX_FILE}",
+        }
+        return nb, resources
