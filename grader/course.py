@@ -45,8 +45,10 @@ from pathlib import Path
 import nbformat
 from nbgrader.api import Gradebook, MissingEntry
 from nbgrader.apps.api import NbGraderAPI
+from nbgrader.converters import GenerateFeedback
 from nbgrader.coursedir import CourseDirectory
 from nbgrader.plugins.export import CsvExportPlugin
+from nbgrader.utils import capture_log, temp_attrs
 from sqlalchemy.exc import SAWarning
 from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
@@ -459,6 +461,17 @@ class Course:
         print(f"class report: {', '.join(_shown(p, self.root) for p in paths)}")
         return 0
 
+    def generate_feedback(self, assignment: str, student: str) -> dict:
+        """nbgrader's GenerateFeedback for one student, with the configuration as it is.
+
+        ``NbGraderAPI.generate_feedback`` would do the same but resets the HTML exporter's
+        template to nbgrader's own; the course's (``HTMLExporter.template_file``) extends it
+        with the summary."""
+        with temp_attrs(self.coursedir, assignment_id=assignment, student_id=student):
+            app = GenerateFeedback(coursedir=self.coursedir, parent=self.api)
+            app.force = True
+            return capture_log(app)
+
     def feedback(self, assignment: str) -> int:
         """Feedback HTML for every autograded submission (hidden tests stripped by the config)."""
         students = [
@@ -466,7 +479,7 @@ class Course:
         ]
         failed = []
         for student in students:
-            result = self.api.generate_feedback(assignment, student, force=True)
+            result = self.generate_feedback(assignment, student)
             if result["success"]:
                 copy_mathjax(self.folder("feedback") / student / assignment)
                 print(f"{student}: feedback written")

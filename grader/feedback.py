@@ -2,7 +2,8 @@
 
 nbgrader's own feedback machinery does the work: ``GenerateFeedback`` runs the preprocessors of
 ``nbgrader_config.py`` and renders nbgrader's HTML exporter with the template
-``grader/templates/course_feedback`` (an extension of nbgrader's ``feedback`` template). The
+``grader/templates/course_feedback.html.j2`` (an extension of nbgrader's ``feedback``
+template). The
 preprocessor ``FeedbackSummary``, after nbgrader's ``GetGrades``, puts in the resources, per
 function, its points and per regime the verdict in words, the hint and the book chapter, from
 the grader's record of the notebook (``safeguards.record_path``) and the scores nbgrader read

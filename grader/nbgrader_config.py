@@ -17,7 +17,6 @@ course root is the repository root, so paths below are relative to it. Environme
 import os
 from pathlib import Path
 
-import nbgrader
 from nbconvert.preprocessors import ClearMetadataPreprocessor, CSSHTMLHeaderPreprocessor
 from nbgrader.preprocessors import (
     AssignLatePenalties,
@@ -141,15 +140,11 @@ c.GenerateFeedback.preprocessors = [
     FeedbackSummary,
     CSSHTMLHeaderPreprocessor,
 ]
-# The page: nbgrader's feedback template extended (grader/templates/course_feedback): a summary
-# from the verdicts at the top (FeedbackSummary) instead of nbgrader's list of test cells, no
-# read-only code cells, MathJax from the copy next to the page (course.py feedback) instead of
-# a CDN. SO3_BOOK_URL: where students read the book (the hints link to its chapters).
-c.HTMLExporter.template_name = "course_feedback"
-c.HTMLExporter.extra_template_basedirs = [
-    str(Path(nbgrader.__file__).parent / "server_extensions" / "formgrader" / "templates"),
-    str(GRADER / "templates"),
-]
+# The page: nbgrader's feedback template extended (grader/templates/course_feedback.html.j2):
+# a summary from the verdicts at the top (FeedbackSummary) instead of nbgrader's list of test
+# cells, no read-only code cells, MathJax from the copy next to the page (course.py feedback)
+# instead of a CDN. SO3_BOOK_URL: where students read the book (the hints link to its chapters).
+c.HTMLExporter.template_file = str(GRADER / "templates" / "course_feedback.html.j2")
 c.FeedbackSummary.record_directory = str(RECORDS)
 
 # The grading sandbox (grader/sandbox/, see its README): every submission runs in the sandboxed
