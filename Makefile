@@ -13,7 +13,7 @@ JB_FLAGS   := -W -n --keep-going
 # module-scoped fixtures (one autograde batch each) run once.
 PYTEST_FLAGS ?= -n 2 --dist loadfile
 
-.PHONY: help venv debs book book-clean test check lint release autograde feedback grades bench clean
+.PHONY: help venv debs book book-clean test check lint release autograde feedback grades report bench clean
 
 help:
 	@echo "make book       build the HTML book into _build/html"
@@ -22,7 +22,8 @@ help:
 	@echo "make release    student version of every assignment (or ASSIGNMENT) into grader/release/"
 	@echo "make autograde  grade every submission under grader/submitted/"
 	@echo "make feedback   feedback HTML per student under grader/feedback/"
-	@echo "make grades     grader/grades.csv and grader/grades-by-question.csv"
+	@echo "make grades     grader/grades.csv and grader/grades-by-question.csv, then make report"
+	@echo "make report     class report per assignment: grader/reports/class-<assignment>.html, .json"
 	@echo "make bench      benchmarks; table in bench/RESULTS.md"
 
 # The virtual environment, (re)built whenever requirements.txt changes.
@@ -72,8 +73,12 @@ autograde: $(STAMP) debs
 feedback: $(STAMP)
 	$(PY) -m grader.course feedback $(ASSIGNMENT)
 
+# grades ends with the class reports (course.py grades writes them too).
 grades: $(STAMP)
 	$(PY) -m grader.course grades $(ASSIGNMENT)
+
+report: $(STAMP)
+	$(PY) -m grader.course report $(ASSIGNMENT)
 
 bench: $(STAMP)
 	$(PY) -m bench.run

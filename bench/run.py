@@ -2,7 +2,8 @@
 
     .venv/bin/python -m bench.run                  full run (minutes), writes bench/RESULTS.md
     .venv/bin/python -m bench.run --smoke -o X.md  tiny sizes (under a minute), smoke test
-    options: --skip-grading, --skip-book, --submissions 1,10,50, --batches 1,1000,1000000
+    options: --skip-grading, --skip-book, --skip-report, --submissions 1,10,50,
+             --batches 1,1000,1000000, --class-size 300
 
 Prints the tables (one markdown block) and writes them, with the machine they ran on, to the
 output file. No number here is checked by a test; the goals are stated beside the numbers.
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import book_build, grading_cost, numerics
+from bench import book_build, grading_cost, numerics, report_cost
 
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
@@ -31,6 +32,7 @@ ROOT = BENCH.parent
 GOALS = {"exp_so3": 1.0, "log_so3": 2.0, "exp_se3": 3.0, "log_se3": 3.0}
 GOAL_BATCH = 10**6
 GRADING_GOAL, GRADING_GOAL_AT = 1.5, 50  # seconds per submission vs floor, at 50 submissions
+REPORT_GOAL, REPORT_CLASS = 60.0, 300  # seconds of `course.py report` for a class of 300
 
 
 def machine() -> list[str]:
@@ -297,6 +299,28 @@ def book_table(b: book_build.BookBuild) -> list[str]:
     ]
 
 
+def report_table(r: report_cost.ReportCost) -> list[str]:
+    goal = "met" if r.report < REPORT_GOAL else "NOT met"
+    return [
+        f"**Class report** (`course.py report` on a generated gradebook of {r.students} "
+        f"students, {r.questions} graded cells; generating the data took {r.generate:.1f} s, "
+        "not counted)",
+        "",
+        *table(
+            ["students", "report: s", "HTML: kB", "JSON: kB", f"goal (< {REPORT_GOAL:g} s)"],
+            [
+                [
+                    str(r.students),
+                    f"{r.report:.2f}",
+                    f"{r.html_bytes / 1000:.0f}",
+                    f"{r.json_bytes / 1000:.0f}",
+                    goal if r.students >= REPORT_CLASS else "-",
+                ]
+            ],
+        ),
+    ]
+
+
 def _ints(text: str) -> list[int]:
     try:
         values = [int(float(x)) for x in text.split(",") if x.strip()]
@@ -321,6 +345,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--skip-grading", action="store_true")
     parser.add_argument("--skip-book", action="store_true")
+    parser.add_argument("--skip-report", action="store_true")
+    parser.add_argument("--class-size", type=int, default=None, help="default 300")
     parser.add_argument("--submissions", type=_ints, default=None, help="default 1,10,50")
     parser.add_argument("--batches", type=_ints, default=None, help="default 1,1000,1000000")
     args = parser.parse_args(argv)
@@ -351,6 +377,10 @@ def main(argv: list[str] | None = None) -> int:
                 **grading_cost.grading(submissions, floor_runs, parallel=2 if smoke else 10)
             )
         )
+    if not args.skip_report:
+        size = args.class_size or (20 if smoke else REPORT_CLASS)
+        progress(f"class report, {size} students")
+        sections.append(report_table(report_cost.report_cost(size)))
     if not args.skip_book:
         progress("book: clean build, cached rebuild")
         sections.append(book_table(book_build.book(smoke=smoke)))

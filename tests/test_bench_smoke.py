@@ -100,3 +100,13 @@ def test_book_rows_clean_and_cached_build(smoke) -> None:
     for row in (clean, cached, slowest):
         assert is_number(row[1]), row
     assert "04-exp-is-a-rotation" in slowest[0] or "intro" in slowest[0]
+
+
+def test_class_report_row_for_the_generated_class(smoke) -> None:
+    assert (
+        "**Class report** (`course.py report` on a generated gradebook of 20 students"
+        in (smoke["text"])
+    )
+    (row,) = rows(smoke["text"])["20"]
+    assert all(is_number(c) for c in row[1:4]), row
+    assert float(row[1]) > 0 and float(row[2]) > 0, row

@@ -330,7 +330,9 @@ def test_feedback_renders_offline_with_math_typeset(course) -> None:
 def summary_points(page: str) -> dict[str, str]:
     """function -> 'score / max' as the summary shows it (the cells with class points)."""
     table = page.split('id="summary"', 1)[1].split("</table>", 1)[0]
-    found = re.findall(r"<code>(\w+)</code></td>\s*<td [^>]*class=\"points\">([^<]+)</td>", table)
+    found = re.findall(
+        r"<code>(\w+)</code></td>\s*<td[^>]*class=\"points\"[^>]*>([^<]+)</td>", table
+    )
     return {name: points.strip() for name, points in found}
 
 
@@ -379,5 +381,8 @@ def test_feedback_has_no_hidden_test_helpers_or_expected_value(course) -> None:
             reference = getattr(solutions, cell["function"])
             value = np.ravel(reference(np.array(cell["worst_input"])))
             for x in value:
-                if abs(x) > 1e-3:
-                    assert f"{x:.4g}" not in page, (student, cell["grade_id"], x)
+                # as the grader prints numbers (shortest round trip) and rounded; only numbers
+                # with enough digits to be told apart from anything else on the page
+                for text in {repr(float(x)), f"{x:.6g}"}:
+                    if sum(c.isdigit() for c in text) >= 6:
+                        assert text not in page, (student, cell["grade_id"], x)
