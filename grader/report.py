@@ -8,9 +8,9 @@ from the course folders, and the verdicts and findings from autograde's report
 
 The figures:
 
-- totals: how many submissions were graded, ungraded (could not be graded) and missing (a
+- ``totals``: how many submissions were graded, ungraded (could not be graded) and missing (a
   student of the gradebook without a submission), mean and median of the graded totals and a
-  histogram of them;
+  histogram of them (``scores``: the total of each graded student);
 - per graded question (grade id with points): ``max_score``, ``mean``, ``full`` (students with
   full marks), ``zero`` (students with 0), ``discrimination`` and ``failures``;
 - ``discrimination`` is the item-rest point-biserial correlation: over the graded submissions,
@@ -178,12 +178,14 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
     counts = {k: sum(1 for s in data.students if s.status == k) for k in kinds}
     return {
         "assignment": data.assignment,
-        "max_score": sum(q.max_score for q in data.questions),
-        "students": len(data.students),
-        **counts,
-        "mean": statistics.fmean(totals) if totals else None,
-        "median": statistics.median(totals) if totals else None,
-        "totals": {s.student_id: t for s, t in zip(graded, totals, strict=True)},
+        "totals": {
+            "max_score": sum(q.max_score for q in data.questions),
+            "students": len(data.students),
+            **counts,
+            "mean": statistics.fmean(totals) if totals else None,
+            "median": statistics.median(totals) if totals else None,
+            "scores": {s.student_id: t for s, t in zip(graded, totals, strict=True)},
+        },
         "discrimination_index": "item-rest point-biserial correlation",
         "questions": questions,
         "functions": functions,
@@ -211,9 +213,10 @@ def plots(report: dict) -> dict[str, str]:
 
     found = {}
     figure, axes = plt.subplots(figsize=(6, 2.6))
-    top = report["max_score"] or 1
+    top = report["totals"]["max_score"] or 1
     bins = min(int(top) + 1, 30) if top >= 1 else 10
-    axes.hist(list(report["totals"].values()), bins=bins, range=(0, top), color="#4c72b0")
+    axes.hist(list(report["totals"]["scores"].values()), bins=bins, range=(0, top))
+    axes.yaxis.get_major_locator().set_params(integer=True)
     axes.set_xlabel("total score")
     axes.set_ylabel("submissions")
     found["totals"] = _svg(figure)
@@ -248,6 +251,7 @@ def render(report: dict) -> str:
     """The self-contained HTML page of a report (plots embedded, no script, no link out
     except to the book)."""
     e = html.escape
+    t = report["totals"]
     images = plots(report)
     out = [
         "<!DOCTYPE html>",
@@ -256,10 +260,10 @@ def render(report: dict) -> str:
         f"<style>{STYLE}</style></head><body>",
         f"<h1>Class report: {e(report['assignment'])}</h1>",
         '<h2 id="totals">Total scores</h2>',
-        f"<p>{report['graded']} graded, {report['ungraded']} ungraded (could not be graded), "
-        f"{report['missing']} missing, of {report['students']} students. "
-        f"Mean {_number(report['mean'])}, median {_number(report['median'])} "
-        f"of {report['max_score']:g} points.</p>",
+        f"<p>{t['graded']} graded, {t['ungraded']} ungraded (could not be graded), "
+        f"{t['missing']} missing, of {t['students']} students. "
+        f"Mean {_number(t['mean'])}, median {_number(t['median'])} "
+        f"of {t['max_score']:g} points.</p>",
         images["totals"],
         '<h2 id="questions">Questions</h2>',
         "<p>Discrimination: the item-rest point-biserial correlation, Pearson's r over the "

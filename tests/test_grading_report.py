@@ -162,7 +162,7 @@ def test_make_grades_writes_the_report(course) -> None:
 
 
 def test_counts_mean_and_median_agree_with_grades_csv(course) -> None:
-    report, totals = course["report"], course["totals"]
+    report, totals = course["report"]["totals"], course["totals"]
     status = [row["status"] for row in totals]
     assert report["graded"] == status.count("graded") == 9
     assert report["ungraded"] == status.count("ungraded") == 1
@@ -171,6 +171,8 @@ def test_counts_mean_and_median_agree_with_grades_csv(course) -> None:
     assert report["mean"] == pytest.approx(statistics.fmean(scores))
     assert report["median"] == pytest.approx(statistics.median(scores))
     assert report["max_score"] == pytest.approx(float(totals[0]["max_score"]))
+    by_student = {r["student_id"]: float(r["score"]) for r in totals if r["status"] == "graded"}
+    assert report["scores"] == pytest.approx(by_student)
 
 
 def test_question_figures_agree_with_grades_by_question_csv(course) -> None:
@@ -296,7 +298,8 @@ def test_report_renders_offline_with_its_plots(course) -> None:
     assert len(images) == 1 + len(functions)  # the histogram and one plot per function
     assert all(i["ok"] and i["src"].startswith("data:image/svg+xml") for i in images)
     assert not outside(requests)
-    assert "NaN or infinity" in text and "3" in text
+    regime = question(course, "exp_so3_tiny")["regime"]
+    assert f"{regime}: NaN or infinity\t3\t" in text  # the group's row: kind, students, message
     assert "item-rest point-biserial" in text
 
 
