@@ -977,7 +977,8 @@ def test_a_second_run_gives_the_same_grades_and_an_interrupted_run_loses_none(ba
     )
     assert again.returncode == 0, again.stdout + again.stderr
     assert grade_rows(tmp) == batch["scores"]
-    # killed while grading its second student: what was recorded stays
+    # killed while grading its second student: what the run finished stays, the submission it
+    # was grading is either graded to the end or not credited at all, and a rerun finishes it
     process = subprocess.Popen(
         [
             PY,
@@ -1003,4 +1004,12 @@ def test_a_second_run_gives_the_same_grades_and_an_interrupted_run_loses_none(ba
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=60)
     assert wait_until(lambda: not host_processes(MARK, str(tmp)))
+    after = grade_rows(tmp)
+    others = {key: score for key, score in batch["scores"].items() if key[0] != "kernel_exit"}
+    assert {key: score for key, score in after.items() if key[0] != "kernel_exit"} == others
+    interrupted = {key: score for key, score in after.items() if key[0] == "kernel_exit"}
+    before = {key: score for key, score in batch["scores"].items() if key[0] == "kernel_exit"}
+    assert interrupted == before or set(interrupted.values()) == {"ungraded"}, interrupted
+    rerun = run_course(tmp, "autograde", ASSIGNMENT, "--student", "kernel_exit")
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert grade_rows(tmp) == batch["scores"]
