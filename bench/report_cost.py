@@ -12,7 +12,6 @@ runs in the copy, as ``make report`` does, and is timed on the clock.
 from __future__ import annotations
 
 import json
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -38,7 +37,6 @@ class ReportCost:
 def generate(course: Path, n: int, rng: np.random.Generator) -> int:
     """n students in the copy's gradebook, folders and autograde report; returns the number
     of graded questions."""
-    sys.path.insert(0, str(course))
     from nbgrader.api import Gradebook
 
     url = f"sqlite:///{course / 'grader' / 'gradebook.db'}"
