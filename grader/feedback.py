@@ -25,7 +25,7 @@ from nbgrader.utils import is_grade
 from traitlets import Unicode
 
 from grader.report import book_url
-from grader.safeguards import read_record, record_path
+from grader.safeguards import record_of_resources
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 MATHJAX_FOLDER = "mathjax"
@@ -78,14 +78,7 @@ class FeedbackSummary(NbGraderPreprocessor):
     ).tag(config=True)
 
     def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
-        info = resources.get("nbgrader", {})
-        path = record_path(
-            self.record_directory,
-            info.get("assignment", ""),
-            info.get("student", ""),
-            info.get("notebook", ""),
-        )
-        verdicts = (read_record(path) or {}).get("cells", {})
+        verdicts = (record_of_resources(self.record_directory, resources) or {}).get("cells", {})
         base = self.book_url or os.environ.get("SO3_BOOK_URL", "../../../../_build/html")
         functions: dict[str, dict] = {}
         for cell in nb.cells:

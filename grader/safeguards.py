@@ -268,6 +268,16 @@ def read_record(path: Path) -> dict | None:
         return None
 
 
+def record_of_resources(directory: str | Path, resources: dict) -> dict | None:
+    """The grading record of the notebook nbgrader is processing (its ``resources``), or None."""
+    info = resources.get("nbgrader", {})
+    return read_record(
+        record_path(
+            directory, info.get("assignment", ""), info.get("student", ""), info.get("notebook", "")
+        )
+    )
+
+
 def _record(resources: dict) -> dict:
     """The grading record of the notebook being graded, kept in nbconvert's resources."""
     return resources.setdefault("grading_record", {"cells": {}, "faults": [], "grader_outputs": []})
@@ -548,14 +558,10 @@ class FeedbackOutputs(NbGraderPreprocessor):
     record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
 
     def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
-        info = resources.get("nbgrader", {})
-        path = record_path(
-            self.record_directory,
-            info.get("assignment", ""),
-            info.get("student", ""),
-            info.get("notebook", ""),
-        )
-        record = read_record(path) or {"cells": {}, "grader_outputs": []}
+        record = record_of_resources(self.record_directory, resources) or {
+            "cells": {},
+            "grader_outputs": [],
+        }
         self._verdicts = record.get("cells", {})
         self._grader_outputs = {tuple(x) for x in record.get("grader_outputs", [])}
         return super().preprocess(nb, resources)

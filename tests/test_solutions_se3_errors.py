@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-
-from solutions import (  # noqa: E402
+from solutions import (
     adjoint_se3,
     exp_se2,
     exp_se3,

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 from hypothesis import given, settings
@@ -19,9 +18,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.linalg import expm
 from scipy.spatial.transform import RigidTransform, Rotation
 
-ROOT = Path(__file__).resolve().parents[1]
-
-from solutions import (  # noqa: E402
+from solutions import (
     adjoint_se3,
     exp_se2,
     exp_se3,
