@@ -52,6 +52,35 @@ def solution_code(source: nbformat.NotebookNode) -> dict[str, str]:
     return answer_cells(source)
 
 
+def submit(
+    course: Path,
+    assignment: str,
+    notebook: str,
+    student: str,
+    answers: dict[str, str],
+    overrides: dict[str, str] | None = None,
+    *,
+    blank: bool = False,
+    edit: Callable[[nbformat.NotebookNode], None] | None = None,
+) -> Path:
+    """Put a submission of ``student`` into ``course``'s submitted folder and return its path:
+    the released notebook with ``answers`` (or, per cell id, ``overrides``) in its answer cells,
+    none if ``blank``, then changed by ``edit`` if given."""
+    released = course / "grader" / "release" / assignment / f"{notebook}.ipynb"
+    nb = nbformat.read(released, as_version=4)
+    if not blank:
+        for cell in nb.cells:
+            if cell.id in answers:
+                cell.source = (overrides or {}).get(cell.id, answers[cell.id])
+    if edit is not None:
+        edit(nb)
+    folder = course / "grader" / "submitted" / student / assignment
+    folder.mkdir(parents=True)
+    path = folder / f"{notebook}.ipynb"
+    nbformat.write(nb, path)
+    return path
+
+
 def wait_until(predicate: Callable[[], object], seconds: float = 30.0) -> bool:
     """Poll ``predicate`` until it is true or ``seconds`` have passed; return its last value."""
     deadline = time.monotonic() + seconds

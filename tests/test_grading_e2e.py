@@ -17,6 +17,7 @@ import nbformat
 import pytest
 
 from tests.course_copy import copy_course, solution_code
+from tests.course_copy import submit as submit_to
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -231,14 +232,7 @@ def course(tmp_path_factory) -> dict:
     answers = solution_code(source)
 
     def submit(student: str, overrides: dict[str, str] | None = None, blank: bool = False):
-        nb = nbformat.read(released, as_version=4)
-        if not blank:
-            for cell in nb.cells:
-                if cell.id in answers:
-                    cell.source = (overrides or {}).get(cell.id, answers[cell.id])
-        folder = tmp / "grader" / "submitted" / student / ASSIGNMENT
-        folder.mkdir(parents=True)
-        nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
+        submit_to(tmp, ASSIGNMENT, NOTEBOOK, student, answers, overrides, blank=blank)
 
     log_answer = answers["log_so3_answer"]
     submit("full")

@@ -28,6 +28,7 @@ from playwright.sync_api import sync_playwright
 
 import solutions
 from tests.course_copy import copy_course, solution_code
+from tests.course_copy import submit as submit_to
 
 pytestmark = pytest.mark.slow
 
@@ -99,20 +100,17 @@ def course(tmp_path_factory) -> dict:
     """The course copy after release, one autograde batch, feedback and grades."""
     tmp = copy_course(tmp_path_factory.mktemp("report"))
     run("-m", "grader.course", "release", cwd=tmp)
-    released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     source = nbformat.read(tmp / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = solution_code(source)
 
-    def submit(student: str, overrides: dict[str, str], tamper: bool = False) -> None:
-        nb = nbformat.read(released, as_version=4)
+    def tamper_with_hat_generic(nb: nbformat.NotebookNode) -> None:
         for cell in nb.cells:
-            if cell.id in answers:
-                cell.source = overrides.get(cell.id, answers[cell.id])
-            if tamper and cell.metadata.get("nbgrader", {}).get("grade_id") == "hat_generic":
+            if cell.metadata.get("nbgrader", {}).get("grade_id") == "hat_generic":
                 cell.source = "pass"
-        folder = tmp / "grader" / "submitted" / student / ASSIGNMENT
-        folder.mkdir(parents=True)
-        nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
+
+    def submit(student: str, overrides: dict[str, str], tamper: bool = False) -> None:
+        edit = tamper_with_hat_generic if tamper else None
+        submit_to(tmp, ASSIGNMENT, NOTEBOOK, student, answers, overrides, edit=edit)
 
     submit("full", {})
     for student, overrides in MISTAKES.items():

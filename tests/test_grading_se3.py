@@ -18,6 +18,7 @@ import nbformat
 import pytest
 
 from tests.course_copy import copy_course, solution_code
+from tests.course_copy import submit as submit_to
 from tests.se3_submissions import MISTAKES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,19 +53,11 @@ def course(tmp_path_factory) -> dict:
     tmp = tmp_path_factory.mktemp("course")
     copy_course(tmp, assignments=("so3-exp-log", ASSIGNMENT))
     release = run("-m", "grader.course", "release", cwd=tmp)
-    released = tmp / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     source = nbformat.read(tmp / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = solution_code(source)
 
     def submit(student: str, overrides: dict[str, str] | None = None, blank: bool = False):
-        nb = nbformat.read(released, as_version=4)
-        if not blank:
-            for cell in nb.cells:
-                if cell.id in answers:
-                    cell.source = (overrides or {}).get(cell.id, answers[cell.id])
-        folder = tmp / "grader" / "submitted" / student / ASSIGNMENT
-        folder.mkdir(parents=True)
-        nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
+        submit_to(tmp, ASSIGNMENT, NOTEBOOK, student, answers, overrides, blank=blank)
 
     submit("full")
     submit("blank", blank=True)
