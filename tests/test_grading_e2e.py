@@ -18,6 +18,7 @@ import pytest
 
 from tests.course_copy import copy_course, solution_code
 from tests.course_copy import submit as submit_to
+from tests.so3_submissions import EXP_ZERO_DIVISION, HAT_TRANSPOSED, TEXTBOOK_LOG
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -28,32 +29,11 @@ FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
 pytestmark = pytest.mark.slow
 
 # Realistic wrong answers: {answer cell id: code}. Cells not named keep the source solution.
-TEXTBOOK_LOG = """\
-def log_so3(R):
-    R = np.asarray(R, dtype=float)
-    tau = np.arccos((np.trace(R) - 1) / 2)
-    if tau == 0:
-        return np.zeros(3)
-    W = (R - R.T) / (2 * np.sin(tau))
-    return tau * np.array([W[2, 1], W[0, 2], W[1, 0]])
-"""
 EXP_UNIT_AXIS = """\
 def exp_so3(w):
     W = hat(w)
     tau = np.linalg.norm(w)
     return np.eye(3) + np.sin(tau) * W + (1 - np.cos(tau)) * W @ W
-"""
-HAT_TRANSPOSED = """\
-def hat(w):
-    x, y, z = w
-    return np.array([[0, z, -y], [-z, 0, x], [y, -x, 0]])
-"""
-EXP_ZERO_DIVISION = """\
-def exp_so3(w):
-    w = np.asarray(w, dtype=float)
-    tau = np.linalg.norm(w)
-    W = hat(w / tau)
-    return np.eye(3) + np.sin(tau) * W + (1 - np.cos(tau)) * (W @ W)
 """
 VEE_WRONG_ENTRIES = """\
 def vee(W):

@@ -29,6 +29,7 @@ from playwright.sync_api import sync_playwright
 import solutions
 from tests.course_copy import copy_course, solution_code
 from tests.course_copy import submit as submit_to
+from tests.so3_submissions import EXP_ZERO_DIVISION, HAT_TRANSPOSED, TEXTBOOK_LOG
 
 pytestmark = pytest.mark.slow
 
@@ -38,30 +39,6 @@ CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update"]  # fmt: skip
 
-# exp_so3 divides by the angle: NaN at w = 0 (numpy warns, does not raise)
-EXP_ZERO_DIVISION = """\
-def exp_so3(w):
-    w = np.asarray(w, dtype=float)
-    tau = np.linalg.norm(w)
-    W = hat(w / tau)
-    return np.eye(3) + np.sin(tau) * W + (1 - np.cos(tau)) * (W @ W)
-"""
-# hat with the signs swapped: every value is wrong (beyond any tolerance)
-HAT_TRANSPOSED = """\
-def hat(w):
-    x, y, z = w
-    return np.array([[0, z, -y], [-z, 0, x], [y, -x, 0]])
-"""
-# the textbook logarithm: divides by sin(tau), wrong near and at pi
-TEXTBOOK_LOG = """\
-def log_so3(R):
-    R = np.asarray(R, dtype=float)
-    tau = np.arccos((np.trace(R) - 1) / 2)
-    if tau == 0:
-        return np.zeros(3)
-    W = (R - R.T) / (2 * np.sin(tau))
-    return tau * np.array([W[2, 1], W[0, 2], W[1, 0]])
-"""
 VEE_RAISES = """\
 def vee(W):
     raise KeyError("no vee yet")
