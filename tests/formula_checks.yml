@@ -218,6 +218,8 @@ se3.md:
 se3-exponential.md:
   - label: eq-twist-powers
     checks: ['notebook: 07-twist-exponential#twist-powers']
+  - label: eq-exp-twist-four-term
+    checks: ['notebook: 07-twist-exponential#four-term']
   - label: eq-exp-twist
     checks:
       - 'notebook: 07-twist-exponential#v-series'
