@@ -29,6 +29,7 @@ from nbclient import NotebookClient
 from nbgrader.api import Gradebook
 
 from grader.catalogue import Assignment
+from grader.course import load_config
 from grader.kernel.grading import INPUTS_FILE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +38,7 @@ NOTEBOOK = "so3_exp_log"
 KERNEL = "python3"
 SANDBOX_KERNEL = "grader-sandbox"  # grader/sandbox/kernels/grader-sandbox
 CELL_TIMEOUT = 60
-COURSE_ID = "so3-exp-log-course"  # grader/nbgrader_config.py
+COURSE_ID = load_config().CourseDirectory.course_id  # grader/nbgrader_config.py
 
 
 def _env(sandbox: bool | None = None) -> dict[str, str]:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.grading_cost import ASSIGNMENT, _course_py, released_course
+from bench.grading_cost import ASSIGNMENT, COURSE_ID, _course_py, released_course
 
 KINDS = ("error above tolerance", "NaN or infinity", "raised ZeroDivisionError", "timed out")
 
@@ -42,7 +42,7 @@ def generate(course: Path, n: int, rng: np.random.Generator) -> int:
     url = f"sqlite:///{course / 'grader' / 'gradebook.db'}"
     submitted, autograded = course / "grader" / "submitted", course / "grader" / "autograded"
     students = {}
-    with Gradebook(url, "so3-exp-log-course") as gb:
+    with Gradebook(url, COURSE_ID) as gb:
         notebook = gb.find_assignment(ASSIGNMENT).notebooks[0]
         cells = [(c.name, float(c.max_score)) for c in notebook.grade_cells if c.max_score]
         difficulty = rng.uniform(-1.5, 1.5, len(cells))

@@ -15,6 +15,8 @@ course root is the repository root, so paths below are relative to it. Environme
 - ``SO3_MAX_OUTPUT``: characters of output kept per cell while grading (default 100000).
 - ``SO3_EXCHANGE``: root of nbgrader's exchange, the folder shared with the students on a
   JupyterHub (default ``/srv/nbgrader/exchange``, nbgrader's own default).
+- ``SO3_COURSE_ID``: nbgrader's course id, the name of the course in the exchange and the
+  gradebook (default ``rigid-body-motion``); the students' nbgrader must be given the same.
 """
 
 import os
@@ -50,7 +52,7 @@ from grader.safeguards import (  # noqa: E402 (after get_config, as traitlets lo
 )
 
 c.CourseDirectory.root = str(ROOT)
-c.CourseDirectory.course_id = "so3-exp-log-course"
+c.CourseDirectory.course_id = os.environ.get("SO3_COURSE_ID", "rigid-body-motion")
 c.CourseDirectory.source_directory = "notebooks"
 c.CourseDirectory.release_directory = "grader/release"
 c.CourseDirectory.submitted_directory = "grader/submitted"

@@ -22,6 +22,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from grader.course import load_config
 from tests.course_copy import copy_course, solution_code
 from tests.course_copy import submit as submit_by_hand
 from tests.so3_submissions import HAT_TRANSPOSED
@@ -33,7 +34,7 @@ pytestmark = pytest.mark.slow
 
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
-COURSE_ID = "so3-exp-log-course"
+COURSE_ID = load_config().CourseDirectory.course_id  # the course's name in the exchange
 # Unique on a machine where several test runs may go on at once.
 TAG = f"{os.getpid() % 100_000}"
 ADA, BO = f"so3ada{TAG}", f"so3bo{TAG}"  # ada: the solution; bo: hat with its signs swapped

@@ -78,3 +78,17 @@ def test_ci_runs_the_readme_test_command() -> None:
     assert re.search(r"^\s*make test\s*$", ci, re.M), ".ci/run does not run `make test`"
     assert "make test" in readme and "make book" in readme
     assert "set -e" in ci, ".ci/run must fail when make test fails"
+
+
+def test_the_course_id_names_the_course_not_an_assignment(monkeypatch) -> None:
+    """nbgrader's course id (the course's folder in the exchange, its gradebook's course) is a
+    setting, SO3_COURSE_ID, whose default is no assignment's name."""
+    from grader.catalogue import assignment_folders
+    from grader.course import load_config
+
+    monkeypatch.delenv("SO3_COURSE_ID", raising=False)
+    default = load_config().CourseDirectory.course_id
+    assignments = {folder.name for folder in assignment_folders(ROOT / "notebooks")}
+    assert assignments and default not in assignments, (default, assignments)
+    monkeypatch.setenv("SO3_COURSE_ID", "robotics-101")
+    assert load_config().CourseDirectory.course_id == "robotics-101"
