@@ -129,9 +129,6 @@ class Course:
     def record_directory(self) -> Path:
         return Path(self.config.CompareResults.record_directory)
 
-    def report_path(self, assignment: str) -> Path:
-        return GRADER / "reports" / f"autograde-{assignment}.json"
-
     def submitted_students(self, assignment: str) -> list[str]:
         """Students with a folder grader/submitted/<student>/<assignment>/, sorted."""
         submitted = self.folder("submitted")

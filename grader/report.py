@@ -3,8 +3,8 @@
 ``python -m grader.course report [assignment]`` (``make report``, also run by ``make grades``)
 writes ``grader/reports/class-<assignment>.html`` and ``.json``. Everything comes from recorded
 data: the scores from the gradebook (nbgrader's ``Gradebook``), the status of each submission
-from the course folders, and the verdicts and findings from autograde's report
-(``grader/reports/autograde-<assignment>.json``); no message is parsed.
+from the course folders, and the verdicts and findings from the records autograde wrote
+(``grader/reports/records/<assignment>/<student>/<notebook>.json``); no message is parsed.
 
 The figures:
 
