@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from solutions.se3 import _check_homogeneous, _check_rotation, _vectors
+from solutions.se3 import BOTTOM_ROW_TOL, _check_homogeneous, _check_rotation, _vectors
 from solutions.so3 import ORTHOGONALITY_TOL, SKEW_TOL, FloatArray, _as_real_array, _at
 
 __all__ = [
@@ -40,6 +40,20 @@ divide 0 by 0) and where ``theta**2`` underflows. Above the threshold ``sin(h)/h
 ``h/tan(h)`` (``h = theta/2``) have no cancellation.
 """
 
+_RESCALE_ABOVE: float = 2.0**1022
+"""The translations of ``exp_se2`` and ``log_se2`` are computed from ``p / 4`` (then times 4,
+both exact for normal numbers) where ``max(|p_x|, |p_y|)`` is above this, so that no
+intermediate overflows while the result is representable: with ``m = max |p_i|``, the
+intermediates are below ``sqrt(2) m`` (``exp``: ``k <= 1``, a rotation of ``p``) and
+``2.7 m`` (``log``: ``0 <= h cot h <= 1``, ``|h| <= pi/2``), below ``2**1024`` for
+``m <= 2**1022`` and after the scaling for any finite ``m``.
+"""
+
+
+def _scales(x: FloatArray, y: FloatArray) -> FloatArray:
+    """Per element 1/4 where ``max(|x|, |y|) > _RESCALE_ABOVE``, else 1."""
+    return np.where(np.maximum(np.abs(x), np.abs(y)) > _RESCALE_ABOVE, 0.25, 1.0)
+
 
 def hat_se2(xi: ArrayLike) -> FloatArray:
     """3x3 matrix of a planar twist: ``hat_se2((v_x, v_y, theta)) = [[0, -theta, v_x],
@@ -56,11 +70,12 @@ def hat_se2(xi: ArrayLike) -> FloatArray:
 def vee_se2(X: ArrayLike, *, tol: float = SKEW_TOL) -> FloatArray:
     """Inverse of ``hat_se2``: ``(X[0, 2], X[1, 2], (X[1, 0] - X[0, 1])/2)``.
 
-    ``X`` must be a twist matrix: bottom row exactly ``(0, 0, 0)``, and its 2x2 block skew:
+    ``X`` must be a twist matrix: bottom row ``(0, 0, 0)`` within ``tol`` relative to
+    ``max(1, max |X|)`` (it is not used), and its 2x2 block skew:
     ``max |B + B^T| <= tol * max(1, max |B|)``, else ValueError. Shape ``(..., 3, 3) -> (..., 3)``.
     """
     X = _as_real_array(X, "X", (3, 3))
-    _check_homogeneous(X, "X", 0.0)
+    _check_homogeneous(X, "X", 0.0, tol)
     B = X[..., :2, :2].reshape(-1, 2, 2)
     asym = np.abs(B + np.swapaxes(B, -1, -2)).max(axis=(-2, -1), initial=0.0)
     asym /= np.maximum(1.0, np.abs(B).max(axis=(-2, -1), initial=0.0))
@@ -84,8 +99,9 @@ def exp_se2(xi: ArrayLike) -> FloatArray:
     """Planar transform of a twist: ``[[R(theta), V v], [0, 1]]``, ``V v = k R(theta/2) v``.
 
     ``k = 2 sin(theta/2)/theta`` (series below ``SE2_SERIES_MAX_ANGLE_SQ``, 1 at
-    ``theta = 0``); this is ``V = (sin(theta)/theta) I + ((1 - cos(theta))/theta) J``. Any
-    finite ``xi``. Shape ``(..., 3) -> (..., 3, 3)``.
+    ``theta = 0``); this is ``V = (sin(theta)/theta) I + ((1 - cos(theta))/theta) J``. Bottom
+    row exactly ``(0, 0, 1)``. Any finite ``xi``; the translation is finite wherever ``V v`` is
+    representable (see ``_RESCALE_ABOVE``). Shape ``(..., 3) -> (..., 3, 3)``.
     """
     flat, batch = _vectors(xi, "xi", 3)
     vx, vy, theta = flat[:, 0], flat[:, 1], flat[:, 2]
@@ -102,8 +118,10 @@ def exp_se2(xi: ArrayLike) -> FloatArray:
     T[:, 0, 1] = -s
     T[:, 1, 0] = s
     T[:, 1, 1] = c
-    T[:, 0, 2] = k * (ch * vx - sh * vy)
-    T[:, 1, 2] = k * (sh * vx + ch * vy)
+    scale = _scales(vx, vy)
+    vx, vy = scale * vx, scale * vy
+    T[:, 0, 2] = k * (ch * vx - sh * vy) / scale
+    T[:, 1, 2] = k * (sh * vx + ch * vy) / scale
     T[:, 2, 2] = 1.0
     return T.reshape(batch + (3, 3))
 
@@ -112,14 +130,18 @@ def log_se2(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
     """Planar twist ``(v_x, v_y, theta)`` of a transform, ``theta`` in ``(-pi, pi]``.
 
     ``theta = atan2((R10 - R01)/2, (R00 + R11)/2)``, the angle of the rotation nearest to
-    ``R`` (exact for a noisy block); ``-pi`` (what ``atan2`` gives for a ``-0.0`` sine) is
-    returned as ``+pi`` and ``-0.0`` as ``0.0``. ``v = V**-1 p = (h cot h) p + h (p_y, -p_x)``,
-    ``h = theta/2`` (series of ``h cot h`` below ``SE2_SERIES_MAX_ANGLE_SQ``). ``T`` must have
-    bottom row exactly ``(0, 0, 1)`` and ``max |R^T R - I| <= tol``, ``det R > 0``, else
-    ValueError. Shape ``(..., 3, 3) -> (..., 3)``.
+    ``R`` (exact for a noisy block); ``-pi`` (what ``atan2`` gives for a ``-0.0`` sine, or for
+    a sine of rounding size such as ``-sin(pi)`` of ``exp_se2`` at ``theta = -pi``) is returned
+    as ``+pi`` and ``-0.0`` as ``0.0``: where ``atan2`` gives either ``+-pi``, the twist
+    returned is the one of ``theta = +pi``, whatever the rounding. ``v = V**-1 p =
+    (h cot h) p + h (p_y, -p_x)``, ``h = theta/2`` (series of ``h cot h`` below
+    ``SE2_SERIES_MAX_ANGLE_SQ``). ``T`` must have bottom row ``(0, 0, 1)`` within ``BOTTOM_ROW_TOL``
+    relative to ``max(1, max |T|)`` (as made by ``scipy.linalg.expm``, inverses and products;
+    the row is not used) and ``max |R^T R - I| <= tol``, ``det R > 0``, else ValueError.
+    Shape ``(..., 3, 3) -> (..., 3)``.
     """
     T = _as_real_array(T, "T", (3, 3))
-    _check_homogeneous(T, "T", 1.0)
+    _check_homogeneous(T, "T", 1.0, BOTTOM_ROW_TOL)
     batch = T.shape[:-2]
     flat = T.reshape(-1, 3, 3)
     _check_rotation(flat[:, :2, :2], "the rotation block T[..., :2, :2]", batch, tol)
@@ -136,8 +158,10 @@ def log_se2(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
             h / np.tan(h),
         )
     px, py = flat[:, 0, 2], flat[:, 1, 2]
+    scale = _scales(px, py)
+    px, py = scale * px, scale * py
     out = np.empty((flat.shape[0], 3))
-    out[:, 0] = f * px + h * py
-    out[:, 1] = f * py - h * px
+    out[:, 0] = (f * px + h * py) / scale
+    out[:, 1] = (f * py - h * px) / scale
     out[:, 2] = theta
     return out.reshape(batch + (3,))

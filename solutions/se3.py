@@ -40,6 +40,7 @@ from solutions.so3 import _exp_block as _exp_so3_block  # exp_so3 written into a
 from solutions.so3 import _log_block as _log_so3_block  # log_so3 written into a view
 
 __all__ = [
+    "BOTTOM_ROW_TOL",
     "JACOBIAN_SERIES_MAX_ANGLE_SQ",
     "adjoint_se3",
     "exp_se3",
@@ -69,6 +70,31 @@ eps) multiplies ``[a]x**2``, of norm 1, so it adds about eps ``|v|`` to ``V v``:
 eps at any angle. The unit-axis form cannot overflow, whatever ``|w|``.
 """
 
+
+BOTTOM_ROW_TOL: float = 1e-10
+"""Largest accepted ``max |M[-1, :] - (0, ..., 0, 1)| / max(1, max |M|)`` of a transform ``M``.
+
+The bottom row of a transform is never measured, only computed, so it is off by rounding
+alone: ``exp_se3`` and ``exp_se2`` write it exactly, but ``scipy.linalg.expm`` (scaling and
+squaring), ``np.linalg.inv`` and products of such matrices do not keep it, and their error grows
+with the entries of the matrix (a bottom row ``r`` times ``T2`` adds ``r[:-1] . p2`` to the
+last entry). Measured relative to ``max(1, max |M|)``: up to 21 eps for ``expm`` of twists with
+``|w| <= 100`` and ``|v| <= 1e3`` (and their inverses and products), 38 eps after 1e4 products,
+830 eps at ``|w| = 1e3`` (eps = 2.2e-16). 1e-10 (4.5e5 eps) leaves a margin of 500 over that, and
+rejects every row rounding cannot explain: one off by 1e-6, a projective matrix, a transposed
+transform (whose bottom row holds ``p``). The bottom row is only checked: no function uses it.
+"""
+
+_RESCALE_ABOVE: float = 2.0**1020
+"""``J_l(w) u`` and ``J_l(w)**-1 u`` are computed from ``u / 8`` (then times 8, both exact for
+normal numbers) where ``max |u_i|`` is above this, so that no intermediate overflows while the
+result is representable. With ``m = max |u_i|``, a unit axis and the coefficients of ``exp``
+(``|beta| <= 0.73``, ``0 <= gamma <= 1.22``) or of ``log`` (``|beta| <= pi/2``,
+``0 <= gamma <= 1``, ``tau <= pi``), every intermediate of ``_apply`` is below ``5.6 m``
+(Cauchy-Schwarz: ``|a x u|_i <= |u|``): below ``2**1023`` for ``m <= 2**1020``, and after the
+scaling for any finite ``m``. Components below ``2**-1019`` of such an element lose bits in the
+scaling, far below the rounding of the result (about ``eps * 2**1020``).
+"""
 
 _BLOCK: int = 8192
 """Batches are processed in blocks of this many elements, so that the temporaries stay in the
@@ -140,11 +166,18 @@ def _apply(
 
 
 def _apply_blocks(w: FloatArray, u: FloatArray, out: FloatArray, inverse: bool) -> None:
-    """``out = J_l(w) u`` (or ``J_l(w)**-1 u``) for ``(n, 3)`` arrays, block by block."""
+    """``out = J_l(w) u`` (or ``J_l(w)**-1 u``) for ``(n, 3)`` arrays, block by block; elements
+    with ``max |u_i| > _RESCALE_ABOVE`` are computed from ``u / 8`` and multiplied by 8."""
     for start in range(0, w.shape[0], _BLOCK):
         stop = min(start + _BLOCK, w.shape[0])
         a, beta, gamma = _coefficients(np.ascontiguousarray(w[start:stop].T), inverse)
-        _apply(a, beta, gamma, np.ascontiguousarray(u[start:stop].T), out[start:stop])
+        ub = np.ascontiguousarray(u[start:stop].T)
+        huge = np.abs(ub).max(axis=0, initial=0.0) > _RESCALE_ABOVE
+        if huge.any():
+            ub = np.where(huge, 0.125 * ub, ub)  # a new array: u itself is left alone
+        _apply(a, beta, gamma, ub, out[start:stop])
+        if huge.any():
+            out[start:stop][huge] *= 8.0
 
 
 def _matrix(a: FloatArray, beta: FloatArray, gamma: FloatArray) -> FloatArray:
@@ -179,25 +212,29 @@ def _vectors(w: ArrayLike, name: str, size: int) -> tuple[FloatArray, tuple[int,
     return arr.reshape(-1, size), arr.shape[:-1]
 
 
-def _check_homogeneous(M: FloatArray, name: str, last: float) -> None:
-    """ValueError unless ``M[..., -1, :]`` is exactly ``(0, ..., 0, last)`` and ``M`` is finite.
+def _check_homogeneous(M: FloatArray, name: str, last: float, tol: float) -> None:
+    """ValueError unless ``M`` is finite and its bottom row is ``(0, ..., 0, last)`` to within
+    ``tol`` relative to the matrix: ``max |M[-1, :] - (0, ..., 0, last)| <= tol max(1, max |M|)``.
 
-    Homogeneous matrices built or multiplied in float64 keep this row exactly (``0 * x = 0``,
-    ``1 * 1 = 1``), so no tolerance is needed.
+    ``tol`` is ``BOTTOM_ROW_TOL`` for transforms (``last = 1``) and ``vee``'s ``tol`` for twist
+    matrices (``last = 0``).
     """
     if not np.isfinite(M).all():
         _raise_non_finite(M, name, 2)
     size = M.shape[-1]
-    row = M[..., -1, :].reshape(-1, size)
+    flat = M.reshape(-1, size, size)
     expected = np.zeros(size)
     expected[-1] = last
-    bad = (row != expected).any(axis=-1)
+    dev = np.abs(flat[:, -1, :] - expected).max(axis=-1, initial=0.0)
+    dev /= np.maximum(1.0, np.abs(flat).max(axis=(-2, -1), initial=0.0))
+    bad = dev > tol
     if bad.any():
         first = int(np.argmax(bad))
         want = ", ".join(["0"] * (size - 1) + [f"{last:g}"])
         raise ValueError(
-            f"{name} must have bottom row ({want}) exactly; got {tuple(row[first].tolist())}"
-            + _at(first, M.shape[:-2])
+            f"{name} must have bottom row ({want}) within tol={tol:g} relative to "
+            f"max(1, max |{name}|); got {tuple(flat[first, -1].tolist())}, off by "
+            f"{dev[first]:.3g} relative" + _at(first, M.shape[:-2])
         )
 
 
@@ -237,12 +274,13 @@ def hat_se3(xi: ArrayLike) -> FloatArray:
 def vee_se3(X: ArrayLike, *, tol: float = SKEW_TOL) -> FloatArray:
     """Inverse of ``hat_se3``: ``(v, w) = (X[:3, 3], vee(X[:3, :3]))``.
 
-    ``X`` must be a twist matrix: bottom row exactly ``(0, 0, 0, 0)`` and a skew-symmetric
-    rotation block (``vee``'s test with ``tol``), else ValueError. ``vee_se3(hat_se3(xi)) == xi``
-    exactly. Shape ``(..., 4, 4) -> (..., 6)``.
+    ``X`` must be a twist matrix: bottom row ``(0, 0, 0, 0)`` within ``tol`` relative to
+    ``max(1, max |X|)`` (it is not used) and a skew-symmetric rotation block (``vee``'s test
+    with ``tol``), else ValueError. ``vee_se3(hat_se3(xi)) == xi`` exactly.
+    Shape ``(..., 4, 4) -> (..., 6)``.
     """
     X = _as_real_array(X, "X", (4, 4))
-    _check_homogeneous(X, "X", 0.0)
+    _check_homogeneous(X, "X", 0.0, tol)
     try:
         w = vee(X[..., :3, :3], tol=tol)
     except ValueError as err:
@@ -255,7 +293,10 @@ def exp_se3(xi: ArrayLike) -> FloatArray:
 
     ``V = J_l(w) = I + ((1 - cos tau)/tau**2) W + ((tau - sin tau)/tau**3) W**2``,
     ``tau = |w|``; series below ``JACOBIAN_SERIES_MAX_ANGLE_SQ``; ``V = I`` at ``w = 0`` (pure
-    translation). Any finite ``xi``. Shape ``(..., 6) -> (..., 4, 4)``.
+    translation). Bottom row exactly ``(0, 0, 0, 1)``. Any finite ``xi``: the rotation block
+    for any ``w``, and the translation is finite wherever ``V v`` is representable (``v`` near
+    the float64 limit is scaled, see ``_RESCALE_ABOVE``; ``|V v| <= |v|``).
+    Shape ``(..., 6) -> (..., 4, 4)``.
     """
     flat, batch = _vectors(xi, "xi", 6)
     v, w = flat[:, :3], flat[:, 3:]
@@ -277,13 +318,17 @@ def log_se3(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
     ``w = log_so3(R)`` and ``v = V**-1 p``, ``V**-1 = I - W/2 + D W**2``,
     ``D = (1 - (tau/2) cot(tau/2))/tau**2`` (series ``1/12 + tau**2/720 + tau**4/30240`` below
     ``JACOBIAN_SERIES_MAX_ANGLE_SQ``). At ``tau = pi`` the twists ``(v, w)`` and
-    ``(v + w x p, -w)`` give the same ``T``; the one returned has the ``w`` of ``log_so3`` (its
-    first nonzero component positive). ``T`` must have bottom row exactly ``(0, 0, 0, 1)`` and
-    a rotation block accepted by ``log_so3`` with ``tol`` (a noisy block gets the logarithm of
-    its nearest rotation), else ValueError. Shape ``(..., 4, 4) -> (..., 6)``.
+    ``(v + w x p, -w)`` give the same ``T``; the one returned has the ``w`` of ``log_so3``: for
+    an exactly symmetric rotation block the one whose first nonzero component is positive, for
+    a half turn symmetric only up to rounding either one (what is guaranteed:
+    ``exp_se3(log_se3(T)) = T`` to rounding, ``tau <= pi``). ``T`` must have bottom row
+    ``(0, 0, 0, 1)`` within ``BOTTOM_ROW_TOL`` relative to ``max(1, max |T|)`` (as made by
+    ``scipy.linalg.expm``, inverses and products; the row is not used) and a rotation block
+    accepted by ``log_so3`` with ``tol`` (a noisy block gets the logarithm of its nearest
+    rotation), else ValueError. Shape ``(..., 4, 4) -> (..., 6)``.
     """
     T = _as_real_array(T, "T", (4, 4))
-    _check_homogeneous(T, "T", 1.0)
+    _check_homogeneous(T, "T", 1.0, BOTTOM_ROW_TOL)
     batch = T.shape[:-2]
     flat = T.reshape(-1, 4, 4)
     n = flat.shape[0]
@@ -304,11 +349,11 @@ def adjoint_se3(T: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
     """Adjoint of a transform on twists ``(v, w)``: ``Ad_T = [[R, [p]x R], [0, R]]``.
 
     Defined by ``T hat_se3(xi) T**-1 = hat_se3(Ad_T xi)``, so ``xi_s = Ad_T xi_b``. ``T`` is
-    checked as by ``log_se3`` (bottom row, ``max |R^T R - I| <= tol``, ``det R > 0``).
-    Shape ``(..., 4, 4) -> (..., 6, 6)``.
+    checked as by ``log_se3`` (bottom row within ``BOTTOM_ROW_TOL``, not used;
+    ``max |R^T R - I| <= tol``, ``det R > 0``). Shape ``(..., 4, 4) -> (..., 6, 6)``.
     """
     T = _as_real_array(T, "T", (4, 4))
-    _check_homogeneous(T, "T", 1.0)
+    _check_homogeneous(T, "T", 1.0, BOTTOM_ROW_TOL)
     batch = T.shape[:-2]
     flat = T.reshape(-1, 4, 4)
     R = flat[:, :3, :3]

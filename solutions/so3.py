@@ -385,6 +385,14 @@ def _log_block(
             "a reflection" + _at(offset + first, batch)
         )
 
+    # An exactly symmetric R has a symmetric polar factor (R and (R^T R)^(-1/2) = (R**2)^(-1/2)
+    # commute): I or a half turn, angle exactly 0 or pi. The rounding of R H below would give it
+    # a skew part of rounding size, whose sign would decide the sign of the axis at pi; it is
+    # set to zero instead, so that the sign rule at pi holds.
+    symmetric = T[0, 1] == T[1, 0]
+    symmetric &= T[0, 2] == T[2, 0]
+    symmetric &= T[1, 2] == T[2, 1]
+
     # Replace R by its nearest rotation, the polar factor Q = R (R^T R)^(-1/2) = R (I + E)^(-1/2)
     # = R (I - E/2 + 3 E**2/8 - 5 E**3/16 + ...), to O(|E|**3): Q = R - R H with
     # H = E/2 - 3 E**2/8 (symmetric). H is of the size of E, so its rounding is far below that
@@ -409,6 +417,10 @@ def _log_block(
     a1 *= 0.5
     a2 = r10 - r01
     a2 *= 0.5
+    if symmetric.any():
+        a0[symmetric] = 0.0
+        a1[symmetric] = 0.0
+        a2[symmetric] = 0.0
     s_sq = a0 * a0
     s_sq += a1 * a1
     s_sq += a2 * a2
@@ -449,7 +461,8 @@ def _log_block(
         col0 = np.where(k0, d0, np.where(k1, s01, s02))
         col1 = np.where(k0, s01, np.where(k1, d1, s12))
         col2 = np.where(k0, s02, np.where(k1, s12, d2))
-        # Sign: a . omega = sin(tau) > 0; at tau = pi (a . omega = 0), first nonzero entry > 0.
+        # Sign: a . omega = sin(tau) > 0; at tau = pi (a = 0: R exactly symmetric), the first
+        # nonzero entry > 0.
         dot = a0 * col0
         dot += a1 * col1
         dot += a2 * col2
@@ -478,8 +491,14 @@ def log_so3(R: ArrayLike, *, tol: float = ORTHOGONALITY_TOL) -> FloatArray:
       ``s**2 < LOG_SERIES_MAX_SIN_SQ``; ``log(I) = 0``.
     - ``c < LOG_SYMMETRIC_MAX_COS`` (``tau > pi/2``): ``(R + R^T)/2 - c I = v_tau omega omega^T``;
       ``omega`` is its column ``k`` of largest diagonal entry, normalised, with the sign that
-      makes ``a . omega > 0``. At ``tau = pi`` exactly (``a . omega = 0``, both ``+-pi omega``
-      are logarithms) the sign makes the first nonzero component of ``omega`` positive.
+      makes ``a . omega > 0``. At ``tau = pi`` (both ``+-pi omega`` are logarithms), which in
+      float64 is an exactly symmetric ``R`` (``R == R^T`` entry by entry, such as
+      ``2 omega omega^T - I`` or ``diag(1, -1, -1)``: its polar factor is symmetric, ``a = 0``
+      and ``tau = pi`` exactly), the sign makes the first nonzero component of ``omega``
+      positive. A half turn symmetric only up to rounding (``exp_so3(pi * omega)``,
+      ``scipy.linalg.expm``, SciPy's ``Rotation``, products) is a rotation by
+      ``pi - O(eps)`` whose skew part is rounding: either sign may be returned, as that skew
+      part decides; what holds is ``|w| <= pi`` and ``exp_so3(w) = R`` to rounding.
 
     A matrix that is a rotation only up to rounding or noise gets the logarithm of its nearest
     rotation, the orthogonal polar factor ``Q = R (R^T R)^(-1/2)``: the formulas above are applied

@@ -74,26 +74,54 @@ def test_non_real_input_is_rejected(f, n, name) -> None:
 
 
 @pytest.mark.parametrize(("f", "n"), TRANSFORM_FUNCTIONS)
-@pytest.mark.parametrize("row_error", ["last", "first", "tiny"])
-def test_transforms_need_bottom_row_zero_one(f, n, row_error) -> None:
+@pytest.mark.parametrize(
+    ("entry", "value"),
+    [(-1, 2.0), (0, 0.5), (0, 1e-6), (1, -1e-6), (-1, 1.0 + 1e-6), (-1, 1.0 - 1e-9)],
+)
+def test_transforms_need_bottom_row_zero_one(f, n, entry, value) -> None:
     T = np.tile(np.eye(n), (2, 3, 1, 1))
-    if row_error == "last":
-        T[1, 2, -1, -1] = 2.0
-    elif row_error == "first":
-        T[1, 2, -1, 0] = 0.5
-    else:
-        T[1, 2, -1, 0] = 1e-300  # exact: homogeneous matrices keep this row exactly
+    T[1, 2, -1, entry] = value  # off by 1e-9 or more: no rounding makes that
     ones = ", ".join(["0"] * (n - 1) + ["1"])
-    with pytest.raises(ValueError, match=rf"bottom row \({ones}\) exactly.*batch index \(1, 2\)"):
+    pattern = rf"bottom row \({ones}\) within tol=1e-10 relative to max\(1, max \|T\|\); got"
+    with pytest.raises(ValueError, match=pattern + r".*off by .* relative at batch index \(1, 2\)"):
         f(T)
+
+
+@pytest.mark.parametrize(("f", "n"), TRANSFORM_FUNCTIONS)
+def test_bottom_row_tolerance_is_relative_to_the_entries(f, n) -> None:
+    """Within ``1e-10 max(1, max |T|)``: a row off by rounding of the size of the entries
+    passes, the same absolute error in a matrix of small entries does not."""
+    T = np.eye(n)
+    T[: n - 1, -1] = 1e4  # max |T| = 1e4: the row may be off by up to 1e-6
+    T[-1, 0], T[-1, -1] = 5e-7, 1.0 - 5e-7
+    assert np.isfinite(f(T)).all()
+    T[-1, 0] = 2e-6
+    with pytest.raises(ValueError, match="off by 2e-10 relative"):
+        f(T)
+    small = np.eye(n)
+    small[-1, 0] = 5e-7
+    with pytest.raises(ValueError, match="off by 5e-07 relative"):
+        f(small)
+
+
+def test_a_transposed_transform_is_refused() -> None:
+    T = exp_se3(np.array([1.0, -2.0, 3.0, 0.3, 0.2, -0.1]))
+    with pytest.raises(ValueError, match=r"bottom row \(0, 0, 0, 1\).*got \(1\.\d+, "):
+        log_se3(T.T)
 
 
 @pytest.mark.parametrize(("f", "n"), [(vee_se3, 4), (vee_se2, 3)])
 def test_vee_needs_a_twist_matrix(f, n) -> None:
     X = np.zeros((n, n))
     X[-1, -1] = 1.0  # a transform, not a twist
-    with pytest.raises(ValueError, match=r"bottom row \(0, 0, 0(, 0)?\) exactly"):
+    with pytest.raises(ValueError, match=r"bottom row \(0, 0, 0(, 0)?\) within tol=1e-12"):
         f(X)
+    X[-1, -1] = 1e-6  # off by more than rounding
+    with pytest.raises(ValueError, match=r"bottom row .* off by 1e-06 relative"):
+        f(X)
+    assert np.array_equal(f(X, tol=1e-5), np.zeros(6 if n == 4 else 3))
+    X[-1, -1] = 1e-17  # rounding (scipy.linalg.logm leaves such rows): accepted, not used
+    assert np.array_equal(f(X), np.zeros(6 if n == 4 else 3))
     X = np.zeros((2, n, n))
     X[1, 0, 0] = 1.0  # symmetric (diagonal) block
     with pytest.raises(ValueError, match=r"skew-symmetric.*batch index \(1,\)"):
