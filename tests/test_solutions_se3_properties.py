@@ -355,3 +355,68 @@ def test_empty_batches() -> None:
     assert exp_se2(np.zeros((2, 0, 3))).shape == (2, 0, 3, 3)
     assert log_se2(np.zeros((0, 3, 3))).shape == (0, 3)
     assert adjoint_se3(np.zeros((0, 4, 4))).shape == (0, 6, 6)
+
+
+# --- transforms made by expm, inverses and products: bottom row exact only to rounding -------
+
+
+def _with_exact_bottom_row(M: np.ndarray) -> np.ndarray:
+    exact = M.copy()
+    exact[-1] = 0.0
+    exact[-1, -1] = 1.0
+    return exact
+
+
+def _made_by_rounding(T1: np.ndarray, T2: np.ndarray) -> list[np.ndarray]:
+    """Motions made in float64: T1, its inverse and products with T2 (the bottom row of each is
+    ``(0, ..., 0, 1)`` up to rounding)."""
+    inv = np.linalg.inv(T1)
+    return [T1, inv, T1 @ T2, T2 @ T1, inv @ T2, T1 @ T2 @ inv]
+
+
+@SETTINGS
+@given(twists(), twists())
+def test_log_se3_takes_expm_outputs_products_and_inverses(a: np.ndarray, b: np.ndarray) -> None:
+    """Every angle regime (0, tiny, moderate, near pi, pi, past pi): log_se3 and adjoint_se3
+    accept what expm, inv and products make, and ignore the bottom row (bit for bit)."""
+    for M in _made_by_rounding(expm(np_twist(a)), expm(np_twist(b))):
+        xi = log_se3(M)
+        assert np.array_equal(xi, log_se3(_with_exact_bottom_row(M)))
+        assert np.array_equal(adjoint_se3(M), adjoint_se3(_with_exact_bottom_row(M)))
+        scale = max(1.0, float(np.abs(M).max()))
+        assert np.linalg.norm(xi[3:]) <= math.pi * (1 + 4e-16)
+        # expm's own error (rotation block orthogonal to about 1e-13 at |w| = 2 pi)
+        assert np.allclose(expm(np_twist(xi)), M, rtol=0, atol=1e-12 * scale)
+
+
+@SETTINGS
+@given(planar, planar)
+def test_log_se2_takes_expm_outputs_products_and_inverses(a: np.ndarray, b: np.ndarray) -> None:
+    for M in _made_by_rounding(expm(np_twist2(a)), expm(np_twist2(b))):
+        xi = log_se2(M)
+        assert np.array_equal(xi, log_se2(_with_exact_bottom_row(M)))
+        scale = max(1.0, float(np.abs(M).max()))
+        assert -math.pi < xi[2] <= math.pi
+        assert np.allclose(expm(np_twist2(xi)), M, rtol=0, atol=1e-12 * scale)
+
+
+def test_random_expm_outputs_are_all_accepted() -> None:
+    """``xi ~ 3 N(0, 1)``: about half of the expm outputs have a bottom row that is not exactly
+    ``(0, ..., 0, 1)`` (off by a few eps); none is refused, nor its inverse or products."""
+    rng = np.random.default_rng(20260101)
+    for hat, size, count, log in ((np_twist, 6, 500, log_se3), (np_twist2, 3, 1000, log_se2)):
+        Ts = [expm(hat(3.0 * rng.normal(size=size))) for _ in range(count)]
+        n = Ts[0].shape[0]
+        inexact = sum(not np.array_equal(T[-1], np.eye(n)[-1]) for T in Ts)
+        assert inexact > count // 4, inexact  # the case is there
+        made = Ts + [np.linalg.inv(T) for T in Ts] + [Ts[i] @ Ts[i - 1] for i in range(count)]
+        made += [Ts[i] @ np.linalg.inv(Ts[i - 1]) for i in range(count)]
+        refused = 0
+        for M in made:
+            try:
+                log(M)
+            except ValueError:
+                refused += 1
+        assert refused == 0, f"{refused} of {len(made)} refused"
+        worst = max(np.abs(M[-1] - np.eye(n)[-1]).max() / max(1.0, np.abs(M).max()) for M in made)
+        assert 0 < worst <= 1e-13  # rounding size, far inside BOTTOM_ROW_TOL = 1e-10
