@@ -13,7 +13,9 @@ comparison that names tampering in the report):
 - ``ProvideInputs``: before execution, writes the inputs of the graded tests, made from the
   assignment's catalogue, into the folder the notebook runs in (read-only in the sandbox);
 - ``SafeExecute``: nbgrader's ``Execute`` that never credits a cell after the kernel died (each
-  later code cell gets an error output, so it scores 0) and caps the output kept per cell;
+  later code cell gets an error output, so it scores 0) and caps the output kept per cell; the
+  bounds the sandbox's launcher saw the kernel reach (its scratch space full, output to its
+  standard streams dropped, its wall-clock limit) become faults of the record;
 - ``CompareResults``: after execution, judges each graded cell here, in the grading process:
   the cell only sent what the student's function returned; the expected values are computed
   from the reference ``solutions/`` and never reach the student's kernel;
@@ -302,6 +304,29 @@ def _payloads(cell: NotebookNode, mime: str) -> list:
     ]
 
 
+def sandbox_findings(connection_file: str | None) -> list[tuple[str, str]]:
+    """(kind, text) of each bound the sandbox's launcher (``grader/sandbox/launch.py``) saw the
+    kernel of ``connection_file`` reach, from ``<connection file>.sandbox``, which it removes."""
+    if not connection_file:
+        return []
+    path = Path(connection_file + ".sandbox")
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    finally:
+        path.unlink(missing_ok=True)
+    found = record.get("findings", []) if isinstance(record, dict) else []
+    return [
+        (f["kind"], f["text"])
+        for f in found
+        if isinstance(f, dict)
+        and isinstance(f.get("kind"), str)
+        and f["kind"].startswith("sandbox_")
+        and isinstance(f.get("text"), str)
+    ]
+
+
 def _finding_faults(resources, index: int, label: str, function: str, findings: list) -> None:
     """Faults for the shortcuts and endless loops a failed check of ``function`` found in a
     cell, e.g. 'shortcut in exp_so3_tiny: exp_so3 calls SymPy's Matrix.exp'."""
@@ -325,7 +350,8 @@ class SafeExecute(Execute):
     all of them score 0 (nbgrader scores a test cell with no error output as passed, and a cell
     that never ran has none). Stream and display output beyond ``max_output_bytes`` per cell is
     dropped (one line says how much); error outputs are always kept, their text cut to the cap.
-    Each of these events, and each error of a cell that is not a test, is a fault in the record.
+    Each of these events, and each error of a cell that is not a test, is a fault in the record,
+    as is each bound of the sandbox the kernel reached (``sandbox_findings``).
     """
 
     max_output_bytes = Integer(
@@ -336,7 +362,14 @@ class SafeExecute(Execute):
         self._died_in: str | None = None
         self._not_run = 0
         self._output_used: dict[int, int] = {}
-        nb, resources = super().preprocess(nb, resources, km)
+        self._connection_file: str | None = None
+        try:
+            nb, resources = super().preprocess(nb, resources, km)
+        finally:
+            # read once the kernel (and its launcher) ended: nbclient shut it down
+            found = sandbox_findings(self._connection_file)
+        for kind, text in found:
+            _fault(resources, kind, len(nb.cells), "", text)
         if self._not_run:
             _fault(
                 resources,
@@ -348,6 +381,8 @@ class SafeExecute(Execute):
         return nb, resources
 
     def preprocess_cell(self, cell, resources, index):
+        if self._connection_file is None and self.km is not None:
+            self._connection_file = self.km.connection_file
         name = _grade_id(cell) or f"cell {index + 1}"
         if self._died_in is not None:
             if cell.cell_type == "code":
