@@ -296,6 +296,50 @@ def test_log_exactly_pi_sign_convention() -> None:
     assert np.array_equal(omega, [0.0, 0.0, 1.0]) and tau == math.pi
 
 
+def _pi_axes(count: int) -> np.ndarray:
+    """Random unit axes, a third of them with one or two zero components (of either sign)."""
+    rng = np.random.default_rng(20260102)
+    axes = rng.normal(size=(count, 3))
+    axes[count // 3 : count // 2, 0] = 0.0
+    axes[count // 2 : 2 * count // 3, 1] = 0.0
+    axes[2 * count // 3 : 5 * count // 6, rng.integers(3)] = -0.0
+    axes[5 * count // 6 :, :2] = 0.0
+    return axes / np.linalg.norm(axes, axis=1, keepdims=True)
+
+
+def _first_nonzero(x: np.ndarray) -> np.ndarray:
+    return x[np.arange(len(x)), np.argmax(x != 0, axis=1)]
+
+
+def test_log_at_pi_sign_rule_holds_for_every_symmetric_half_turn() -> None:
+    """``2 omega omega^T - I`` is exactly symmetric in float64 (the products commute): its
+    polar factor is symmetric too, the angle is pi, and the first nonzero component of the
+    returned ``w`` is positive for every axis (it was not for about a third of random axes)."""
+    axes = _pi_axes(3000)
+    R = 2.0 * axes[:, :, None] * axes[:, None, :] - np.eye(3)
+    assert np.array_equal(R, np.swapaxes(R, 1, 2))
+    w = log_so3(R)
+    assert (_first_nonzero(w) > 0).all(), int((_first_nonzero(w) <= 0).sum())
+    sign = np.sign(_first_nonzero(axes))[:, None]
+    assert np.abs(w - sign * math.pi * axes).max() <= 4e-15
+    assert np.array_equal(np.array([log_so3(r) for r in R[::97]]), w[::97])
+
+
+def test_log_of_a_half_turn_symmetric_only_up_to_rounding_is_either_logarithm() -> None:
+    """``exp_so3(pi omega)`` and SciPy's half turns are not exactly symmetric: rotations by
+    ``pi - O(eps)`` whose skew part is rounding. The docstring promises no sign there, only
+    ``+-pi omega`` to rounding, the angle at most pi, and ``exp(log R) = R``."""
+    axes = _pi_axes(600)
+    for R in (exp_so3(math.pi * axes), Rotation.from_rotvec(math.pi * axes).as_matrix()):
+        w = log_so3(R)
+        assert (np.linalg.norm(w, axis=1) <= math.pi * (1 + 4e-16)).all()
+        err = np.minimum(
+            np.abs(w - math.pi * axes).max(axis=1), np.abs(w + math.pi * axes).max(axis=1)
+        )
+        assert err.max() <= 4e-15
+        assert np.abs(exp_so3(w) - R).max() <= 4e-15
+
+
 def test_log_axis_angle_matches_reference() -> None:
     for name, _, R in LOG_MATRICES[::3]:
         omega, t = log_so3_axis_angle(R)

@@ -31,6 +31,7 @@ from pathlib import Path
 import mpmath
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -503,3 +504,117 @@ def test_log_se2_at_pi_with_negative_zero_is_plus_pi() -> None:
         assert xi[2] == math.pi and math.copysign(1.0, xi[2]) > 0
         # V(pi) = (2/pi) J, so v = (pi/2) J^T p = (pi/2) (p_y, -p_x)
         assert np.allclose(xi[:2], [-1.5 * math.pi, -math.pi], rtol=2e-16, atol=0)
+
+
+# ----------------------------------------------------------------------------------------------
+# Translations near the float64 limit
+# ----------------------------------------------------------------------------------------------
+
+HUGE = 1.7e308  # |v|: representable, and so is V v (|V v| <= |v|)
+
+
+def test_exp_se3_near_the_float64_limit_matches_mpmath() -> None:
+    """No intermediate overflow (``beta (a x v) + gamma (a x (a x v))`` reaches ``1.3 |v|``
+    past pi): every exact ``V v`` is representable, and the float64 one is finite and right."""
+    cases = [
+        (kind, axis, tau)
+        for kind in KINDS
+        for axis in AXES
+        for tau in (0.0, 1e-8, 1.0, 3.0, math.pi, 4.0, 4.5, 5.5, 2 * math.pi - 1e-6)
+    ]
+    xis = np.array([twist(kind, axis, tau, HUGE) for kind, axis, tau in cases])
+    T = exp_se3(xis)
+    assert np.isfinite(T).all()
+    for i, case in enumerate(cases):
+        R_ref, p_ref = mp_exp_se3(xis[i])
+        assert frobenius(T[i, :3, :3], R_ref) <= 2e-15, case
+        assert dist(T[i, :3, 3], p_ref) <= 2e-15 * HUGE, case
+
+
+def test_log_se3_near_the_float64_limit_matches_mpmath() -> None:
+    cases = [
+        (kind, axis, tau) for kind in KINDS for axis in AXES for tau in (0.0, 1e-8, 1.0, 2.0, 3.0)
+    ]
+    Ts = np.array([rounded_transform(*mp_exp_se3(twist(k, a, t, HUGE))) for k, a, t in cases])
+    xi = log_se3(Ts)
+    assert np.isfinite(xi).all()
+    for i, case in enumerate(cases):
+        v_ref, w_ref, _ = mp_log_se3(Ts[i])
+        assert dist(xi[i, 3:], w_ref) <= 4e-15 * max(1.0, mp_norm(w_ref)), case
+        assert dist(xi[i, :3], v_ref) <= 4e-15 * mp_norm(v_ref), case
+
+
+def test_se2_near_the_float64_limit_matches_mpmath() -> None:
+    """``|v| = 1.7e308``, and entries of 1.7e308 (``|v|`` past the float64 limit, ``V v``
+    representable: ``R(theta/2) v`` of ``exp_se2`` and ``(theta/2) p_y`` of ``log_se2``
+    overflowed at ``theta = +-3``)."""
+    rng = np.random.default_rng(21)
+    xis = [(HUGE, HUGE, 3.0), (HUGE, -HUGE, -3.0), (-1.5e308, 1.5e308, 4.7)]
+    for theta in (0.0, 1e-8, 1.0, -2.0, 3.0, -4.0, 4.5, 100.0):
+        for phi in rng.uniform(0.0, 2.0 * math.pi, size=4):
+            xis.append((HUGE * math.cos(phi), HUGE * math.sin(phi), theta))
+    for xi in np.array(xis):
+        T = exp_se2(xi)
+        _, _, p = mp_exp_se2(xi)
+        assert np.isfinite(T).all(), xi
+        # 2e-15 |v|, with |v| <= sqrt(2) max |v_i| (|v| itself may not be representable)
+        assert dist(T[:2, 2], p) <= 3e-15 * np.abs(xi[:2]).max(), xi
+        if abs(xi[2]) < math.pi:
+            got = log_se2(T)
+            ref = mp_log_se2(T)
+            assert np.isfinite(got).all(), xi
+            assert dist(got[:2], ref[:2]) <= 6e-15 * float(max(abs(ref[0]), abs(ref[1]))), xi
+
+
+# ----------------------------------------------------------------------------------------------
+# Half turns: what log_se3 returns at pi
+# ----------------------------------------------------------------------------------------------
+
+
+def _random_axes(rng: np.random.Generator, count: int) -> np.ndarray:
+    axes = rng.normal(size=(count, 3))
+    axes[: count // 4, rng.integers(3)] = 0.0  # some with a zero component
+    return axes / np.linalg.norm(axes, axis=1, keepdims=True)
+
+
+def test_log_se3_at_pi_sign_rule_holds_for_symmetric_half_turns() -> None:
+    """Rotation block ``2 o o^T - I`` (exactly symmetric): the ``w`` returned has its first
+    nonzero component positive, for every axis, and its twist gives back ``T`` (50 digits)."""
+    rng = np.random.default_rng(22)
+    axes = _random_axes(rng, 400)
+    T = np.tile(np.eye(4), (len(axes), 1, 1))
+    T[:, :3, :3] = 2.0 * axes[:, :, None] * axes[:, None, :] - np.eye(3)
+    T[:, :3, 3] = rng.normal(size=(len(axes), 3)) * rng.choice([1e-8, 1.0, 1e3], size=(400, 1))
+    xi = log_se3(T)
+    w = xi[:, 3:]
+    first = w[np.arange(len(w)), np.argmax(w != 0, axis=1)]
+    assert (first > 0).all(), int((first <= 0).sum())
+    for i in range(0, len(T), 8):
+        R, p = mp_exp_se3(xi[i])
+        scale = max(1.0, float(np.linalg.norm(T[i, :3, 3])))
+        assert frobenius(T[i, :3, :3], R) <= 4e-15
+        assert dist(T[i, :3, 3], p) <= 4e-15 * scale
+
+
+def float_twist_matrix(xi: np.ndarray) -> np.ndarray:
+    """The 4x4 matrix of a twist ``(v, w)`` in float64, written out here."""
+    v, (x, y, z) = xi[:3], xi[3:]
+    return np.array([[0.0, -z, y, v[0]], [z, 0.0, -x, v[1]], [-y, x, 0.0, v[2]], [0.0] * 4])
+
+
+def test_log_se3_of_half_turns_symmetric_only_up_to_rounding_gives_back_the_transform() -> None:
+    """``exp_se3`` and ``expm`` of twists of angle pi: either twist may be returned (the
+    rotation block is a rotation by ``pi - O(eps)``); what holds is ``exp(log T) = T``."""
+    rng = np.random.default_rng(23)
+    axes = _random_axes(rng, 200)
+    v = rng.normal(size=(len(axes), 3)) * rng.choice([1e-8, 1.0, 1e3], size=(200, 1))
+    xis = np.hstack([v, math.pi * axes])
+    made = [exp_se3(xis), np.array([expm(float_twist_matrix(x)) for x in xis])]
+    for Ts in made:
+        xi = log_se3(Ts)
+        assert (np.linalg.norm(xi[:, 3:], axis=1) <= math.pi * (1 + 4e-16)).all()
+        for i in range(0, len(Ts), 5):
+            R, p = mp_exp_se3(xi[i])
+            scale = max(1.0, float(np.linalg.norm(Ts[i, :3, 3])))
+            assert frobenius(Ts[i, :3, :3], R) <= 1e-14  # expm's own error: 1e-15 ... 1e-14
+            assert dist(Ts[i, :3, 3], p) <= 1e-14 * scale
