@@ -10,6 +10,7 @@ twist accepted there.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import expm
 
 from solutions import exp_se2, exp_se3, hat_se2, hat_se3
 
@@ -86,9 +87,16 @@ def twists(
     return np.hstack([translations(rng, axes, translation, list(sizes)), axes * tau[:, None]])
 
 
-def transforms(rng: np.random.Generator, **params) -> np.ndarray:
-    """exp_se3 of twists (see twists)."""
-    return exp_se3(twists(rng, **params))
+def transforms(rng: np.random.Generator, via: str = "exp_se3", **params) -> np.ndarray:
+    """exp_se3 of twists (see twists), or with ``via = "expm"`` scipy.linalg.expm of their
+    matrices, whose bottom row is (0, 0, 0, 1) only up to rounding (off by about 1e-16 in
+    about half of them), as in transforms computed outside the course's code."""
+    xi = twists(rng, **params)
+    if via == "expm":
+        return np.array([expm(hat_se3(x)) for x in xi])
+    if via != "exp_se3":
+        raise ValueError(f"via must be 'exp_se3' or 'expm', got {via!r}")
+    return exp_se3(xi)
 
 
 def half_turn_transforms(
