@@ -475,6 +475,187 @@ def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, de
         shutil.rmtree(runtime, ignore_errors=True)
 
 
+def test_the_launcher_ends_a_kernel_at_its_wall_clock_limit(tmp_path: Path) -> None:
+    """A kernel that outlives GRADER_SANDBOX_WALL_SECONDS (here an idle one, with no client) is
+    ended by its launcher, which says why on stderr and in the status file beside the
+    connection file; nothing of the sandbox is left."""
+    runtime = Path(tempfile.mkdtemp(prefix="sandbox-wall-"))
+    work = tmp_path / "submitted" / "alice" / "so3-exp-log"
+    work.mkdir(parents=True)
+    try:
+        connection = runtime / "kernel.json"
+        info = {"transport": "ipc", "ip": str(runtime / "kernel"), "key": ""}
+        ports = ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")
+        info.update({name: port for port, name in enumerate(ports, start=1)})
+        connection.write_text(json.dumps({**info, "signature_scheme": "hmac-sha256"}))
+        started = time.monotonic()
+        launcher = subprocess.Popen(
+            [sys.executable, str(LAUNCHER), "-f", str(connection)],
+            cwd=work,
+            env={**os.environ, "GRADER_SANDBOX_WALL_SECONDS": "3"},
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        _, stderr = launcher.communicate(timeout=120)
+        seconds = time.monotonic() - started
+        assert launcher.returncode == 128 + signal.SIGKILL, stderr
+        assert 3 <= seconds < 60
+        text = "the kernel ran longer than the sandbox's wall-clock limit (3 s) and was ended"
+        assert f"grader sandbox: {text}" in stderr
+        status = json.loads((runtime / "kernel.json.sandbox").read_text())
+        assert status["findings"] == [{"kind": "sandbox_wall_time", "text": text}]
+        assert not list(Path(tempfile.gettempdir()).glob(f"grader-sandbox-{launcher.pid}-*"))
+        assert not list(runtime.glob("kernel-*"))  # the links to the sockets
+    finally:
+        shutil.rmtree(runtime, ignore_errors=True)
+
+
+# Every mount the kernel may write to, from its /proc/self/mountinfo: beside /proc, /dev/pts and
+# the device nodes bubblewrap binds into /dev, only the scratch may be there.
+WRITABLE_MOUNTS = """import json, os
+DEVICES = {"/dev/null", "/dev/zero", "/dev/full", "/dev/random", "/dev/urandom", "/dev/tty"}
+found = []
+for line in open("/proc/self/mountinfo"):
+    left, right = line.split(" - ", 1)
+    fields, (fstype, source, options) = left.split(), right.split()[:3]
+    if "rw" in fields[5].split(",") and fstype not in ("proc", "devpts"):
+        if fields[4] not in DEVICES:
+            found.append([fields[4], fstype, source, options, os.stat(fields[4]).st_dev])
+print(json.dumps(found))
+"""
+# Files of 100 MiB each (under the 128 MiB per-file limit), 4000 MiB in all, spread over every
+# writable place: the writes stop at the scratch's size.
+FILL_BYTES = """import errno, os, time
+places = [".", "/tmp", "/dev/shm", {ipc!r}]
+block = memoryview(b"\\1" * (100 * 2**20))
+written, made, failure = 0, [], "none"
+try:
+    for i in range(40):
+        path = os.path.join(places[i % 4], f"fill-{{i}}.bin")
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o600)
+        made.append(path)
+        try:
+            view = block
+            while view:
+                count = os.write(fd, view)
+                written, view = written + count, view[count:]
+        finally:
+            os.close(fd)
+except OSError as error:
+    failure = errno.errorcode[error.errno]
+time.sleep(1)  # the launcher looks at the scratch every 0.25 s
+print(written, failure, len(made))
+"""
+# The big files go; then empty files until the number of files is refused, in the working folder
+# and, once it is refused there, in /tmp.
+FILL_FILES = """import errno, os, time
+for name in os.listdir("."):
+    if name.startswith("fill-"):
+        os.remove(name)
+for place in ("/tmp", "/dev/shm", {ipc!r}):
+    for name in os.listdir(place):
+        if name.startswith("fill-"):
+            os.remove(os.path.join(place, name))
+os.mkdir("many")
+made, failure = 0, "none"
+try:
+    while made < 1_000_000:
+        os.close(os.open(f"many/{{made}}", os.O_WRONLY | os.O_CREAT, 0o600))
+        made += 1
+except OSError as error:
+    failure = errno.errorcode[error.errno]
+try:
+    open("/tmp/one-more", "w").close()
+    elsewhere = "allowed"
+except OSError as error:
+    elsewhere = errno.errorcode[error.errno]
+time.sleep(1)
+print(made, failure, elsewhere)
+"""
+LOUD_STDERR = """import os, sys
+for _ in range(3):
+    os.write(sys.stderr.fileno(), b"e" * 2**20)  # the launcher's stream, not the notebook's
+import shutil
+shutil.rmtree("many")
+print("alive")
+"""
+
+
+def _blocks_below(folder: Path) -> tuple[int, int]:
+    """(entries, allocated bytes) below ``folder`` as the host sees it."""
+    entries = blocks = 0
+    for dirpath, dirnames, filenames in os.walk(folder):
+        for name in dirnames + filenames:
+            entries += 1
+            blocks += os.lstat(os.path.join(dirpath, name)).st_blocks * 512
+    return entries, blocks
+
+
+def test_the_scratch_bounds_what_the_kernel_writes_in_all(
+    sandbox_config: Config, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """Everything the kernel can write (its working folder, /tmp, /dev/shm, its ipc folder) is
+    one tmpfs of 512 MiB and 10000 files, seen by its launcher only: files under the per-file
+    limit are refused at 512 MiB in all, empty files at 10000; the host's disk holds none of
+    it, the kernel lives on, the launcher records both findings (and the output it dropped
+    from the kernel's standard error), and nothing is left once the kernel has ended."""
+    launch = _launch_module()
+    limits = launch.limits_from_env()
+    assert (limits["scratch"], limits["scratch_files"]) == (512 * 2**20, 10_000)
+    assert limits["fsize"] == 128 * 2**20 and limits["log"] == 2**20
+    session = Kernel(sandbox_config, tmp_path, timeout=120)
+    with session.client.setup_kernel():
+        launcher = session.launcher
+        info = session.client.km.get_connection_info()
+        links = [f"{info['ip']}-{info[name]}" for name in info if name.endswith("_port")]
+        assert len(links) == 5 and all(os.path.islink(link) for link in links)
+        ipc = os.path.dirname(info["ip"])
+        status_file = Path(session.client.km.connection_file + ".sandbox")
+        (top,) = Path(tempfile.gettempdir()).glob(f"grader-sandbox-{launcher.pid}-*")
+        out, error = session.run(WRITABLE_MOUNTS)
+        assert error is None, out
+        mounts = json.loads(out)
+        assert sorted(m[0] for m in mounts) == sorted(["/dev/shm", "/tmp", ipc, str(tmp_path)])
+        assert len({m[4] for m in mounts}) == 1  # one file system
+        for _point, fstype, source, options, _dev in mounts:
+            assert (fstype, source) == ("tmpfs", "grader-sandbox")
+            assert {"size=524288k", "nr_inodes=10000"} <= set(options.split(","))
+
+        out, error = session.run(FILL_BYTES.format(ipc=ipc))
+        assert error is None, out
+        written, failure, made = out.split()
+        assert failure == "ENOSPC"
+        assert 500 * 2**20 < int(written) <= 512 * 2**20 and int(made) == 6
+        # The host's view of the scratch folder: empty, while the kernel holds 512 MiB in it.
+        assert _blocks_below(top) == (0, 0)
+        assert sorted(p.name for p in tmp_path.iterdir()) == []  # the submission: untouched
+
+        out, error = session.run(FILL_FILES.format(ipc=ipc))
+        assert error is None, out
+        # (before it, IPython may say that its history database could not be written)
+        made, failure, elsewhere = out.splitlines()[-1].split()
+        assert (failure, elsewhere) == ("ENOSPC", "ENOSPC")
+        assert 9_900 < int(made) < 10_000
+
+        out, error = session.run(LOUD_STDERR)
+        assert (out, error) == ("alive\n", None)
+    assert launcher.wait(timeout=30) is not None
+    err = capfd.readouterr().err
+    assert 2**20 - 2**16 < err.count("e" * 1000) * 1000 <= 2**20
+    findings = json.loads(status_file.read_text())["findings"]
+    status_file.unlink()
+    texts = {f["kind"]: f["text"] for f in findings}
+    assert set(texts) == {"sandbox_disk_bytes", "sandbox_disk_files", "sandbox_log"}
+    assert "wrote more than its sandbox holds (512 MiB in all" in texts["sandbox_disk_bytes"]
+    assert "(10000 files and folders in all" in texts["sandbox_disk_files"]
+    assert "more than 1 MiB to its standard output and error" in texts["sandbox_log"]
+    for text in texts.values():
+        assert f"grader sandbox: {text}" in err
+    assert not top.exists()
+    assert not [link for link in links if os.path.lexists(link)]  # the links to the sockets
+
+
 def test_launcher_refuses_the_repository_as_working_directory(tmp_path: Path) -> None:
     connection = tmp_path / "kernel.json"
     _write_connection(connection, "ipc", str(tmp_path / "kernel-ipc"))

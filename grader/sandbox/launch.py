@@ -4,7 +4,9 @@ Called by jupyter_client through the kernel spec ``kernels/grader-sandbox/kernel
 ``python launch.py -f {connection_file} [extra kernel arguments]``, with the kernel's working
 directory (the student's submission folder) as the current directory. The kernel then runs as
 
-    bwrap <namespaces, read-only /usr + Python, private /tmp, scratch copy, ipc dir>
+    [a mount namespace of the launcher's own: one size- and inode-limited tmpfs, the scratch]
+    bwrap <namespaces, read-only /usr + Python; from the scratch: the working folder's copy,
+           /tmp, /dev/shm, the ipc dir>
       [setpriv <unprivileged uid> bwrap --unshare-user --disable-userns]   # as root only
       prlimit <limits> python -m ipykernel_launcher -f <conn>
 
@@ -12,16 +14,25 @@ What the kernel gets (see README.md for what this does and does not guarantee):
 
 - its own network, pid, ipc and uts namespaces (no network at all, only its own processes);
 - read-only ``/usr``, the virtual environment (``sys.prefix``) and the base interpreter
-  (``sys.base_prefix``); a private, size-limited ``/tmp``; nothing else of the host's files;
+  (``sys.base_prefix``); nothing else of the host's files;
+- one *scratch* file system for everything it can write (its working folder's copy, ``/tmp``,
+  ``/dev/shm``, its ipc sockets): a tmpfs with a total size and a number of files
+  (``GRADER_SANDBOX_SCRATCH_BYTES``, ``GRADER_SANDBOX_SCRATCH_FILES``), mounted in a mount
+  namespace of the launcher's own, so the host's disk never holds what the kernel writes and
+  the scratch vanishes with the launcher, even when it is killed;
 - the packages of ``HIDDEN_PACKAGES`` (SciPy) covered by read-only stubs: importing them raises
   ImportError, whichever copy (virtual environment, base interpreter, /usr) is on the path;
 - ``kernel_startup.py``, run before any cell: SymPy's Matrix.exp/log and Quaternion and
   mpmath's matrix functions (expm, logm...) raise RuntimeError (SymPy and mpmath cannot be
   hidden: the exercise uses SymPy's matrix algebra);
-- a *scratch copy* of its working directory, bound read-write at the original path; the original
-  folder is never written; the files of ``READONLY_FILES`` in it (the course's test helpers
-  ``grading.py`` and the inputs of the graded tests) are mounted read-only;
-- the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory;
+- a copy of its working directory in the scratch, bound read-write at the original path; the
+  original folder is never written; the files of ``READONLY_FILES`` in it (the course's test
+  helpers ``grading.py`` and the inputs of the graded tests) are mounted read-only;
+- the ZMQ ``ipc`` sockets of its own connection file and nothing else of the runtime directory
+  (the client reaches them through ``/proc/<launcher pid>/root``);
+- a cap on what it writes to its standard output and error (``GRADER_SANDBOX_LOG_BYTES``),
+  which the launcher passes on to the grading process's log, and a wall-clock limit
+  (``GRADER_SANDBOX_WALL_SECONDS``), after which the launcher ends it;
 - rlimits (``prlimit``): CPU seconds, address space, processes, file size, open files, no core;
 - a cap on the output one cell sends (``kernel_startup.py``; ``GRADER_SANDBOX_OUTPUT_CHARS``):
   what is beyond it is dropped in the kernel, before it is sent to the grading process;
@@ -33,7 +44,9 @@ What the kernel gets (see README.md for what this does and does not guarantee):
 Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_CPU_SECONDS`` [120], ``GRADER_SANDBOX_MEMORY_BYTES`` [2 GiB],
 ``GRADER_SANDBOX_NPROC`` [64], ``GRADER_SANDBOX_FSIZE_BYTES`` [128 MiB],
-``GRADER_SANDBOX_TMP_BYTES`` [256 MiB], ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
+``GRADER_SANDBOX_SCRATCH_BYTES`` [512 MiB] and ``GRADER_SANDBOX_SCRATCH_FILES`` [10000] (all
+that the kernel can write, together), ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB],
+``GRADER_SANDBOX_LOG_BYTES`` [1 MiB], ``GRADER_SANDBOX_WALL_SECONDS`` [1200],
 ``GRADER_SANDBOX_OUTPUT_CHARS`` [1000000] (characters of output per cell),
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
 ``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing),
@@ -41,6 +54,11 @@ Tunable through the environment of the grading process (defaults in brackets):
 ``GRADER_SANDBOX_TOTAL_MEMORY_BYTES`` [= GRADER_SANDBOX_MEMORY_BYTES] and
 ``GRADER_SANDBOX_PIDS`` [NPROC + 8] (the kernel's cgroup), ``GRADER_SANDBOX_CGROUP`` [auto]
 (``auto``: a cgroup when the machine allows one, ``required``, ``off``).
+
+When the kernel reaches one of these bounds (scratch full, output to its standard streams cut,
+wall-clock limit), the launcher says so on stderr and in ``<connection file>.sandbox`` (JSON,
+``{"findings": [{"kind": ..., "text": ...}], ...}``), which the grading process
+(``grader/safeguards.py``) reads into the submission's report.
 
 Only the standard library is used: this runs in the grading process's interpreter (the filter
 is compiled in a separate process, by the system interpreter).
@@ -53,6 +71,7 @@ import contextlib
 import ctypes
 import json
 import os
+import select
 import shutil
 import signal
 import stat
@@ -91,6 +110,20 @@ STARTUP_PATH = "/opt/grader-sandbox/kernel_startup.py"
 HIDDEN_STUB = (
     "raise ImportError({name!r} + ' is not available in the grading sandbox', name={name!r})\n"
 )
+# Linux: unshare(2) and mount(2) flags.
+CLONE_NEWNS = 0x00020000
+CLONE_NEWUSER = 0x10000000
+MS_NOSUID = 0x2
+MS_NODEV = 0x4
+MS_REC = 0x4000
+MS_PRIVATE = 1 << 18
+MNT_DETACH = 0x2
+# How often the launcher looks at the scratch's use and the clock while the kernel runs.
+WATCH_SECONDS = 0.25
+# The scratch counts as full below this many free bytes (tmpfs allocates whole pages).
+FULL_MARGIN_BYTES = MIB
+# Read from the kernel's standard output and error at a time.
+READ_BYTES = 1 << 20
 
 
 class SandboxError(RuntimeError):
@@ -118,11 +151,19 @@ def limits_from_env() -> dict[str, int]:
         "as": _int_env("GRADER_SANDBOX_MEMORY_BYTES", 2 * GIB),
         "nproc": _int_env("GRADER_SANDBOX_NPROC", 64),
         "fsize": _int_env("GRADER_SANDBOX_FSIZE_BYTES", 128 * MIB),
-        "tmp": _int_env("GRADER_SANDBOX_TMP_BYTES", 256 * MIB),
+        # Everything the kernel can write (its working folder's copy, /tmp, /dev/shm, its ipc
+        # sockets) is in one tmpfs of this size and number of files (inodes).
+        "scratch": _int_env("GRADER_SANDBOX_SCRATCH_BYTES", 512 * MIB),
+        "scratch_files": _int_env("GRADER_SANDBOX_SCRATCH_FILES", 10_000),
         "copy_max": _int_env("GRADER_SANDBOX_COPY_MAX_BYTES", 256 * MIB),
         "output": _int_env("GRADER_SANDBOX_OUTPUT_CHARS", 1_000_000),
+        # What the kernel writes to its standard output and error (not the notebook's outputs)
+        # that the launcher passes on to the grading process's log; the rest is dropped.
+        "log": _int_env("GRADER_SANDBOX_LOG_BYTES", MIB),
+        "wall": _int_env("GRADER_SANDBOX_WALL_SECONDS", 1200),
     }
-    # The whole kernel (all its processes, its /tmp and /dev/shm) in one cgroup, when possible.
+    # The whole kernel (all its processes, the pages it writes to the scratch) in one cgroup,
+    # when possible.
     limits["total"] = _int_env("GRADER_SANDBOX_TOTAL_MEMORY_BYTES", limits["as"])
     limits["pids"] = _int_env("GRADER_SANDBOX_PIDS", limits["nproc"] + CGROUP_EXTRA_PIDS)
     return limits
@@ -554,6 +595,8 @@ def build_command(
     ipc_host_dir: Path,
     workdir: Path,
     work_copy: Path,
+    tmp_dir: Path,
+    shm_dir: Path,
     limits: dict[str, int],
     uid: int | None,
     extra: list[str],
@@ -564,7 +607,9 @@ def build_command(
     readonly: Sequence[str] = (),
 ) -> list[str]:
     """The full bwrap command line; ``uid`` is set when the launcher runs as root;
-    ``seccomp_fd`` (inherited by bwrap) holds the seccomp filter of the kernel."""
+    ``seccomp_fd`` (inherited by bwrap) holds the seccomp filter of the kernel. ``ipc_host_dir``,
+    ``work_copy``, ``tmp_dir`` and ``shm_dir`` are the folders of the scratch that become the
+    kernel's writable places."""
     seccomp = [] if seccomp_fd is None else ["--seccomp", str(seccomp_fd)]
     ipc_dir = os.path.dirname(info["ip"])
     cmd = [bwrap, "--unshare-net", "--unshare-pid", "--unshare-ipc", "--unshare-uts"]
@@ -575,8 +620,9 @@ def build_command(
     cmd += ["--die-with-parent", "--new-session"]
     cmd += _system_binds()
     cmd += ["--proc", "/proc", "--dev", "/dev"]
-    cmd += ["--perms", "1777", "--size", str(limits["tmp"]), "--tmpfs", "/tmp"]
-    cmd += ["--perms", "1777", "--size", str(64 * MIB), "--tmpfs", "/dev/shm"]
+    # Every writable place is a folder of the one scratch tmpfs (its size and number of files
+    # bound them together).
+    cmd += ["--bind", str(tmp_dir), "/tmp", "--bind", str(shm_dir), "/dev/shm"]
     # After /tmp, so that a virtual environment under /tmp stays visible.
     made = {"/", "/usr", "/proc", "/dev", "/tmp"}
     cmd += _python_binds(made)
@@ -588,8 +634,10 @@ def build_command(
     for name in readonly:
         if (work_copy / name).is_file() and not (work_copy / name).is_symlink():
             cmd += ["--ro-bind", str(work_copy / name), str(workdir / name)]
-    # The root tmpfs that holds the mount points: read-only (not recursive: /tmp stays writable).
-    cmd += ["--remount-ro", "/", "--chdir", str(workdir)]
+    # The root tmpfs that holds the mount points and bwrap's /dev tmpfs (writable by an
+    # unprivileged kernel otherwise, and unbounded): read-only. Not recursive: the scratch's
+    # folders mounted on them stay writable.
+    cmd += ["--remount-ro", "/dev", "--remount-ro", "/", "--chdir", str(workdir)]
     env = {
         "PATH": f"{sys.prefix}/bin:/usr/local/bin:/usr/bin:/bin",
         "HOME": "/tmp",
@@ -639,6 +687,174 @@ def build_command(
     cmd += [sys.executable, "-m", "ipykernel_launcher", "-f", inner_connection, *extra]
     cmd.append(f"--IPKernelApp.exec_files={json.dumps([STARTUP_PATH])}")
     return cmd
+
+
+def _libc(name: str, *args: object) -> None:
+    """Call a libc function that returns 0 on success; raise OSError otherwise."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    if getattr(libc, name)(*args) != 0:
+        code = ctypes.get_errno()
+        raise OSError(code, f"{name}: {os.strerror(code)}")
+
+
+def private_mounts() -> None:
+    """Give this process a mount namespace of its own, private to it: what it mounts there the
+    host never sees, and it goes when this process and its children have ended (also when they
+    are killed). An ordinary user needs a user namespace for that (mapping its uid and gid to
+    themselves); root does not."""
+    try:
+        if os.geteuid() == 0:
+            _libc("unshare", CLONE_NEWNS)
+        else:
+            uid, gid = os.geteuid(), os.getegid()
+            _libc("unshare", CLONE_NEWUSER | CLONE_NEWNS)
+            Path("/proc/self/setgroups").write_text("deny")
+            Path("/proc/self/uid_map").write_text(f"{uid} {uid} 1\n")
+            Path("/proc/self/gid_map").write_text(f"{gid} {gid} 1\n")
+        _libc("mount", b"none", b"/", None, MS_REC | MS_PRIVATE, None)
+    except OSError as err:
+        raise SandboxError(
+            f"cannot make a private mount namespace for the sandbox's scratch ({err}); expected "
+            "Linux with (unprivileged) user and mount namespaces"
+        ) from err
+
+
+def mount_scratch(top: Path, limits: dict[str, int]) -> None:
+    """Mount the scratch tmpfs at ``top`` (in the private mount namespace): at most
+    ``limits["scratch"]`` bytes and ``limits["scratch_files"]`` files and folders in all."""
+    options = f"size={limits['scratch']},nr_inodes={limits['scratch_files']},mode=0755"
+    try:
+        _libc(
+            "mount",
+            b"grader-sandbox",
+            str(top).encode(),
+            b"tmpfs",
+            MS_NOSUID | MS_NODEV,
+            options.encode(),
+        )
+    except OSError as err:
+        raise SandboxError(f"cannot mount the sandbox's scratch tmpfs at {top} ({err})") from err
+
+
+def unmount_scratch(top: Path) -> None:
+    """Detach the scratch tmpfs; its pages are freed once the sandbox's mounts are gone."""
+    with contextlib.suppress(OSError):
+        _libc("umount2", str(top).encode(), MNT_DETACH)
+
+
+def _mib(size: int) -> str:
+    return f"{size / MIB:g} MiB"
+
+
+class Watch:
+    """What the launcher sees of the kernel while it runs: the scratch's use (full of bytes or
+    of files), output dropped from its standard streams, the wall-clock limit. Each finding is
+    said on stderr once and written to ``status_path`` (JSON) for the grading process."""
+
+    def __init__(self, scratch: Path, limits: dict[str, int], status_path: Path) -> None:
+        self.scratch, self.limits, self.status_path = scratch, limits, status_path
+        self.peak_bytes = self.peak_files = 0
+        self.dropped = 0
+        self.findings: dict[str, str] = {}
+
+    def measure(self) -> None:
+        """Look at the scratch's use now; a full scratch is a finding."""
+        try:
+            st = os.statvfs(self.scratch)
+        except OSError:
+            return
+        used = (st.f_blocks - st.f_bfree) * st.f_frsize
+        self.peak_bytes = max(self.peak_bytes, used)
+        self.peak_files = max(self.peak_files, st.f_files - st.f_ffree)
+        where = "its working folder, /tmp and /dev/shm together"
+        if st.f_bfree * st.f_frsize < FULL_MARGIN_BYTES:
+            size = _mib(self.limits["scratch"])
+            self.found(
+                "sandbox_disk_bytes",
+                f"the kernel wrote more than its sandbox holds ({size} in all, {where}): "
+                "further writes were refused",
+            )
+        if st.f_ffree == 0:
+            files = self.limits["scratch_files"]
+            self.found(
+                "sandbox_disk_files",
+                f"the kernel made more files than its sandbox holds ({files} files and folders "
+                f"in all, {where}): further ones were refused",
+            )
+
+    def found(self, kind: str, text: str) -> None:
+        if kind in self.findings:
+            return
+        self.findings[kind] = text
+        # (on a line of its own: the kernel's last output may have ended without a newline)
+        print(f"\ngrader sandbox: {text}", file=sys.stderr, flush=True)
+        self.write()
+
+    def write(self) -> None:
+        """The findings so far, for the grading process (only when there is one)."""
+        if not self.findings:
+            return
+        record = {
+            "findings": [{"kind": k, "text": t} for k, t in self.findings.items()],
+            "scratch_bytes": self.limits["scratch"],
+            "scratch_files": self.limits["scratch_files"],
+            "peak_bytes": self.peak_bytes,
+            "peak_files": self.peak_files,
+            "log_dropped_bytes": self.dropped,
+        }
+        part = self.status_path.with_name(self.status_path.name + ".part")
+        with contextlib.suppress(OSError):
+            part.write_text(json.dumps(record) + "\n")
+            part.replace(self.status_path)
+
+
+def supervise(proc: subprocess.Popen, watch: Watch) -> int:
+    """Wait for the sandbox: pass on the first ``limits["log"]`` bytes of what it writes to
+    its standard output and error (dropping the rest), look at the scratch every
+    WATCH_SECONDS, and end it at the wall-clock limit. Returns its exit status."""
+    limits = watch.limits
+    outputs = {proc.stdout.fileno(): 1, proc.stderr.fileno(): 2}
+    left = limits["log"]
+    deadline = time.monotonic() + limits["wall"]
+    measured = 0.0
+    ended: float | None = None
+    while outputs:
+        ready, _, _ = select.select(list(outputs), [], [], WATCH_SECONDS)
+        for fd in ready:
+            data = os.read(fd, READ_BYTES)
+            if not data:
+                del outputs[fd]
+                continue
+            kept, left = data[: max(left, 0)], left - len(data)
+            with contextlib.suppress(OSError):
+                if kept:
+                    os.write(outputs[fd], kept)
+            if left < 0:
+                watch.dropped += len(data) - len(kept)
+                watch.found(
+                    "sandbox_log",
+                    f"the kernel wrote more than {_mib(limits['log'])} to its standard output "
+                    "and error (outside the notebook's outputs); the rest was dropped",
+                )
+        now = time.monotonic()
+        if now - measured >= WATCH_SECONDS:
+            measured = now
+            watch.measure()
+        if now > deadline and proc.poll() is None:
+            watch.found(
+                "sandbox_wall_time",
+                f"the kernel ran longer than the sandbox's wall-clock limit "
+                f"({limits['wall']} s) and was ended",
+            )
+            proc.kill()  # bwrap: --die-with-parent ends the rest, the cgroup what is left
+        if ended is None and proc.poll() is not None:
+            ended = now
+        if ended is not None and now - ended > 5:
+            break  # a process that escaped the namespace's end holds the pipes: stop reading
+    for stream in (proc.stdout, proc.stderr):
+        stream.close()
+    status = proc.wait()
+    return status if status >= 0 else 128 - status
 
 
 def _end_with_parent() -> None:
@@ -708,27 +924,48 @@ def _run(connection_file: Path, extra: list[str], running: list[subprocess.Popen
     if _is_within(ipc_dir, workdir) or _is_within(workdir, ipc_dir):
         raise SandboxError(f"ipc socket directory {ipc_dir} overlaps working directory {workdir}")
     _tree_size(workdir, limits["copy_max"])
-    seccomp_fd = seccomp_program()
 
     uid = None
     if os.geteuid() == 0:
         uid = _int_env("GRADER_SANDBOX_UID", 2_000_000_000 + os.getpid())
+    # Before any thread or child: from here on, the scratch this launcher mounts is its own.
+    private_mounts()
+    seccomp_fd = seccomp_program()
 
     tmp_root = Path(tempfile.gettempdir())
     _sweep_stale(tmp_root)
     top: Path | None = None
+    mounted = False
     links: list[Path] = []
     cgroup = None
+    watch: Watch | None = None
     try:
         with _stop_deferred():
             top = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=tmp_root))
+        # The scratch: a tmpfs over that (empty, on the host) folder, seen by this launcher and
+        # its sandbox only. Everything the kernel can write lives in it.
+        mount_scratch(top, limits)
+        mounted = True
+        watch = Watch(top, limits, connection_file.with_name(connection_file.name + ".sandbox"))
         ipc_host = top / "ipc"
         ipc_host.mkdir(mode=0o700)
         connection_copy = ipc_host / connection_file.name
         shutil.copyfile(connection_file, connection_copy)
         connection_copy.chmod(0o600)
         work_copy = top / "work"
-        shutil.copytree(workdir, work_copy, symlinks=True, ignore=_only_plain_files)
+        try:
+            shutil.copytree(workdir, work_copy, symlinks=True, ignore=_only_plain_files)
+        except OSError as err:
+            raise SandboxError(
+                f"working directory {workdir} does not fit in the sandbox's scratch "
+                f"({_mib(limits['scratch'])}, {limits['scratch_files']} files): {err}"[:500]
+                + "; raise GRADER_SANDBOX_SCRATCH_BYTES / GRADER_SANDBOX_SCRATCH_FILES if it "
+                "is one submission"
+            ) from err
+        tmp_dir, shm_dir = top / "tmp", top / "shm"
+        for folder in (tmp_dir, shm_dir):
+            folder.mkdir()
+            folder.chmod(0o1777)
         hidden = hidden_paths(hidden_names, package_dirs())
         stub_root = top / "stubs"
         make_stubs(stub_root, hidden_names)
@@ -736,11 +973,12 @@ def _run(connection_file: Path, extra: list[str], running: list[subprocess.Popen
             _chown_tree(ipc_host, uid, uid)
             _chown_tree(work_copy, uid, uid)
         # The client connects to <ip>-<port> on the host; the kernel binds the same path inside
-        # the sandbox, where the directory of <ip> is ipc_host. A symlink joins the two.
+        # the sandbox, where the directory of <ip> is ipc_host, in the scratch. A symlink joins
+        # the two, through this launcher's view of the files (its mount namespace).
         for name in PORT_NAMES:
             host_path = Path(f"{info['ip']}-{info[name]}")
             with _stop_deferred():
-                host_path.symlink_to(ipc_host / host_path.name)
+                host_path.symlink_to(f"/proc/{os.getpid()}/root{ipc_host / host_path.name}")
                 links.append(host_path)
         cmd = build_command(
             bwrap=bwrap,
@@ -749,6 +987,8 @@ def _run(connection_file: Path, extra: list[str], running: list[subprocess.Popen
             ipc_host_dir=ipc_host,
             workdir=workdir,
             work_copy=work_copy,
+            tmp_dir=tmp_dir,
+            shm_dir=shm_dir,
             limits=limits,
             uid=uid,
             extra=extra,
@@ -768,21 +1008,30 @@ def _run(connection_file: Path, extra: list[str], running: list[subprocess.Popen
 
         with _stop_deferred():
             proc = subprocess.Popen(
-                cmd, stdin=subprocess.DEVNULL, pass_fds=(seccomp_fd,), preexec_fn=in_the_child
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                pass_fds=(seccomp_fd,),
+                preexec_fn=in_the_child,
             )
             running.append(proc)  # from now on SIGTERM and SIGHUP are passed on to it
         # Interrupts reach the kernel as messages (kernel.json: interrupt_mode "message").
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        status = proc.wait()
-        return status if status >= 0 else 128 - status
+        return supervise(proc, watch)
     finally:
         if cgroup is not None:
             cgroup.remove()
+        if watch is not None and running:
+            watch.measure()  # the kernel has ended: what it left in the scratch
+            watch.write()  # with the final counts
         os.close(seccomp_fd)
         for link in links:
             if link.is_symlink():
                 link.unlink()
         if top is not None:
+            if mounted:
+                unmount_scratch(top)
             shutil.rmtree(top, ignore_errors=True)
 
 
