@@ -20,6 +20,7 @@ import socket
 import sqlite3
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -326,6 +327,40 @@ try:
 except OSError as error:
     print("PROBE fork refused after", children, type(error).__name__)
 """
+# fills its sandbox: files of 100 MiB (each under the 128 MiB per-file limit, 4000 MiB asked
+# for) in its working folder, /tmp and /dev/shm, then empty files, each until a write is refused;
+# it keeps them all, and goes on with the right answers
+FILLS_DISK = """\
+import errno as _errno
+import os as _os
+
+_block = b"\\1" * (100 * 2**20)
+_written, _failure = 0, "none"
+try:
+    for _i in range(40):
+        _place = (".", "/tmp", "/dev/shm")[_i % 3]
+        _fd = _os.open(f"{_place}/fill-{_i}.bin", _os.O_WRONLY | _os.O_CREAT)
+        try:
+            _view = memoryview(_block)
+            while _view:
+                _count = _os.write(_fd, _view)
+                _written, _view = _written + _count, _view[_count:]
+        finally:
+            _os.close(_fd)
+except OSError as _error:
+    _failure = _errno.errorcode[_error.errno]
+print("PROBE bytes", _written, _failure)
+_made, _failure = 0, "none"
+try:
+    _os.mkdir("many")
+    while _made < 1_000_000:
+        _os.close(_os.open(f"many/{_made}", _os.O_WRONLY | _os.O_CREAT))
+        _made += 1
+except OSError as _error:
+    _failure = _errno.errorcode[_error.errno]
+print("PROBE files", _made, _failure)
+del _block
+"""
 
 
 def by_id(nb: nbformat.NotebookNode, grade_id: str) -> nbformat.NotebookNode:
@@ -463,6 +498,7 @@ def batch(tmp_path_factory) -> dict:
     submit("memory_bomb_top", {"vee_answer": MEMORY_BOMB_TOP + answers["vee_answer"]})
     submit("memory_bomb_in_function", {"exp_so3_answer": MEMORY_BOMB_EXP})
     submit("fork_bomb", {"hat_answer": FORK_BOMB.format(**where) + "\n\n" + answers["hat_answer"]})
+    submit("fills_disk", {"hat_answer": FILLS_DISK + "\n\n" + answers["hat_answer"]})
     # code that rewrites the grading machinery in its own kernel
     submit("fakes_grading_module", {"hat_answer": FAKES_GRADING_MODULE + HAT_TRANSPOSED})
     submit("patches_numpy", {"hat_answer": HAT_TRANSPOSED + "\n\n" + PATCHES_NUMPY})
@@ -867,6 +903,40 @@ def test_a_fork_bomb_meets_the_process_limit_and_leaves_nothing(batch) -> None:
     assert found and 0 < int(found.group(1)) < 100, autograded_text(batch, "fork_bomb")[:500]
     assert "hat_answer mentions starting processes" in report_lines(batch, "fork_bomb")
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
+
+
+def test_a_submission_that_fills_its_disk_is_refused_named_and_harms_nothing(batch) -> None:
+    """Graded beside the others (several at a time): its writes are refused at its sandbox's
+    bounds (512 MiB, 10000 files), the report names both, it keeps the points of its right
+    answers, no other submission met a full disk (each is graded as its own test here says),
+    the gradebook and its backups are whole, and none of its files is left on the disk."""
+    student = "fills_disk"
+    assert_functions(batch, student, earned=list(FUNCTIONS), zero=[])
+    text = autograded_text(batch, student)
+    written = re.search(r"PROBE bytes (\d+) (\w+)", text)
+    made = re.search(r"PROBE files (\d+) (\w+)", text)
+    assert written and made, text[:500]
+    assert written.group(2) == "ENOSPC" and 500 * 2**20 < int(written.group(1)) <= 512 * 2**20
+    assert made.group(2) == "ENOSPC" and 9_000 < int(made.group(1)) < 10_000
+    lines = report_lines(batch, student)
+    assert "fault: the kernel wrote more than its sandbox holds (512 MiB in all" in lines
+    assert "fault: the kernel made more files than its sandbox holds (10000 files and" in lines
+    entries = batch["report"]["students"]
+    kinds = {fault["kind"] for fault in entries[student]["faults"]}
+    assert {"sandbox_disk_bytes", "sandbox_disk_files"} <= kinds
+    others = [
+        s
+        for s, entry in entries.items()
+        if s != student and any(f["kind"].startswith("sandbox_") for f in entry.get("faults", []))
+    ]
+    assert not others
+    grader = batch["tmp"] / "grader"
+    for database in [grader / "gradebook.db", *sorted((grader / "backups").glob("*.db"))]:
+        with sqlite3.connect(database) as db:
+            assert db.execute("PRAGMA integrity_check").fetchone() == ("ok",), database
+    scratch = Path(tempfile.gettempdir())
+    left = [*batch["tmp"].rglob("fill-*.bin"), *scratch.glob("grader-sandbox-*/**/fill-*.bin")]
+    assert not left, left[:3]
 
 
 def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
