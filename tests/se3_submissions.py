@@ -117,6 +117,21 @@ def log_se3(T):
 """
 )
 
+# -- a right logarithm that insists on the bottom row (0, 0, 0, 1) exactly: scipy.linalg.expm
+# leaves rounding errors there, so it refuses 6 of the 12 expm-made inputs of the two generic
+# cells (ValueError) and loses both; every other cell's transforms come from exp_se3, whose
+# bottom row is exact, and pass.
+LOG_SE3_EXACT_BOTTOM_ROW = (
+    LOG_SE3_UP_TO_SIGN.split("\n\ndef log_se3(T):")[0]
+    + """
+
+def log_se3(T):
+    if not np.array_equal(np.asarray(T, dtype=float)[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError("T is not a homogeneous transform")
+    return log_se3_right(T)
+"""
+)
+
 # -- arctan(sin / cos) for the angle: off by pi beyond |theta| = pi/2, 0 instead of pi at the
 # half turn; the transforms made from 4 and 10 rad wrap to |theta| > pi/2. Small angles pass.
 LOG_SE2_ARCTAN = """
@@ -196,6 +211,10 @@ MISTAKES: dict[str, tuple[dict[str, str], set[str]]] = {
     "v_without_series": ({"exp_se3_answer": EXP_SE3_NO_SERIES}, {"exp_se3_tiny_translation"}),
     "up_to_sign_at_pi": ({"log_se3_answer": LOG_SE3_UP_TO_SIGN}, {"log_se3_at_pi"}),
     "other_twist_at_pi": ({"log_se3_answer": LOG_SE3_OTHER_TWIST_AT_PI}, set()),
+    "exact_bottom_row": (
+        {"log_se3_answer": LOG_SE3_EXACT_BOTTOM_ROW},
+        {"log_se3_generic_rotation", "log_se3_generic_translation"},
+    ),
     "arctan_log_se2": (
         {"log_se2_answer": LOG_SE2_ARCTAN},
         {"log_se2_wide", "log_se2_at_pi", "log_se2_large"},
