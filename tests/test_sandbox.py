@@ -900,6 +900,8 @@ with socket.create_server(("127.0.0.1", 0)) as server, kernel.client.setup_kerne
         f"import socket\\nsocket.create_connection(('127.0.0.1', {{port}}), timeout=5)",
         "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('Seccomp:')][0])",
         "import scipy",
+        "import os\\nst = os.statvfs('.')\\nprint(st.f_blocks * st.f_frsize, st.f_files)",
+        "open('/dev/written-by-the-kernel', 'w')",
     ]:
         print("KERNEL", kernel.run(code))
 """
@@ -960,6 +962,8 @@ def test_unprivileged_grader_runs_the_sandbox() -> None:
         assert kernel[3][1] == "OSError"  # no IP socket (seccomp), no network (namespace)
         assert kernel[4] == ("2\n", None)
         assert kernel[5] == ("", "ImportError")
+        assert kernel[6] == (f"{512 * 2**20} 10000\n", None)  # the scratch, also unprivileged
+        assert kernel[7][1] in {"OSError", "PermissionError"}  # /dev is read-only
     finally:
         shutil.rmtree(home, ignore_errors=True)
 
