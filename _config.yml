@@ -1,6 +1,6 @@
 # Jupyter Book 1 configuration of the course book. Build with `make book`
 # (jupyter-book build . -W -n --keep-going); the HTML goes to _build/html.
-title: "The exponential map of rotations"
+title: "The exponential map of rigid-body motion"
 author: "Course authors"
 copyright: "2026"
 logo: ""
@@ -89,4 +89,7 @@ sphinx:
     html_context:
       default_mode: light
     html_favicon: book/_static/favicon.png
+    # book/_static/book.css: the book's own styles (served with the book, like everything)
+    html_static_path: [book/_static]
+    html_css_files: [book.css]
     html_show_copyright: true
