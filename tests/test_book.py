@@ -1,20 +1,23 @@
 """Checks of the HTML book.
 
 Static checks read the sources (`_config.yml`, `_toc.yml`, `book/*.md`). The browser test
-serves the built book (`_build/html`, made by `make book`) on 127.0.0.1, opens every page in
-headless Chromium and checks what a reader would see: typeset math, loaded images, working
-internal links, no console error, nothing fetched from outside the local server, and no
-solution code anywhere.
+serves the built book (`_build/html`, made by `make book`; another build with
+``SO3_BOOK_HTML=<folder>/_build/html``) on 127.0.0.1, opens every page in headless Chromium and
+checks what a reader would see: typeset math, loaded images, working internal links, no console
+error, nothing fetched from outside the local server, no solution code anywhere, no display
+formula wider than the text column at a desktop width, and no text wider than a phone's screen.
 """
 
 from __future__ import annotations
 
 import ast
 import functools
+import os
 import re
 import shutil
 import tempfile
 import threading
+import time
 from html.parser import HTMLParser
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -27,9 +30,11 @@ import yaml
 from playwright.sync_api import sync_playwright
 
 ROOT = Path(__file__).resolve().parents[1]
-HTML = ROOT / "_build" / "html"
+HTML = Path(os.environ.get("SO3_BOOK_HTML") or ROOT / "_build" / "html").resolve()
 BOOK = ROOT / "book"
 ARTIFACTS = ROOT / "tests" / "artifacts"
+DESKTOP = {"width": 1280, "height": 900}  # every display formula fits the text column
+PHONE = {"width": 420, "height": 900}  # no text wider than the screen; a display may scroll
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
     "--headless",
@@ -131,6 +136,19 @@ def test_config_is_strict_cached_and_offline() -> None:
     assert config["repository"]["url"].startswith("https://")
     buttons = config["launch_buttons"]
     assert buttons["binderhub_url"] and buttons["jupyterhub_url"] and buttons["colab_url"]
+
+
+def test_the_title_names_what_the_book_teaches() -> None:
+    """The book teaches rigid-body motion (SE(3), SE(2)), not only rotations: its title in
+    _config.yml, the heading of its first page and that of the README say so, alike."""
+    title = yaml.safe_load((ROOT / "_config.yml").read_text())["title"]
+    assert "rigid-body motion" in title, title
+
+    def first_heading(path: Path) -> str:
+        return next(line[2:].strip() for line in path.read_text().splitlines() if line[:2] == "# ")
+
+    assert first_heading(BOOK / "intro.md") == title
+    assert first_heading(ROOT / "README.md") == title
 
 
 @pytest.mark.parametrize("page", PAGES)
@@ -275,7 +293,7 @@ def test_derivation_notebook_ran_clean_in_the_build(name: str) -> None:
     if not (HTML / "index.html").is_file():
         pytest.fail("_build/html does not exist: run make book (make test builds it first)")
     source = jupytext.read(ROOT / "notebooks" / "derivations" / f"{name}.md", fmt="md:myst")
-    executed_path = ROOT / "_build" / "jupyter_execute" / "notebooks" / "derivations"
+    executed_path = HTML.parent / "jupyter_execute" / "notebooks" / "derivations"
     executed = nbformat.read(executed_path / f"{name}.ipynb", as_version=4)
     code = [c for c in executed.cells if c.cell_type == "code"]
     assert [c.source for c in code] == [c.source for c in source.cells if c.cell_type == "code"], (
@@ -326,6 +344,70 @@ async () => {
 }
 """
 
+WIDE_DISPLAYS_JS = """
+async () => {
+  if (!(window.MathJax && MathJax.startup && MathJax.startup.document)) return [];
+  await MathJax.startup.promise;
+  const tex = new Map();
+  for (const item of MathJax.startup.document.math) {
+    if (item.display) tex.set(item.typesetRoot, item.math);
+  }
+  // each display formula (its own box: the mjx-container, beside the equation number)
+  return Array.from(document.querySelectorAll('mjx-container[display="true"]'))
+    .map(box => {
+      const math = box.querySelector(':scope > mjx-math') || box;
+      const width = Math.max(box.scrollWidth, math.getBoundingClientRect().width);
+      const source = (tex.get(box) || box.textContent).trim().replace(/\\s+/g, ' ');
+      return {width: Math.round(width), box: box.clientWidth, tex: source.slice(0, 80)};
+    })
+    .filter(d => d.width > d.box + 1);
+}
+"""
+
+# At a phone's width: the page does not scroll sideways, no text (an element with text of its
+# own, an image or a table) reaches past the screen unless it is inside a box that scrolls and
+# lies on the screen (a code block, a wide table), and each display formula wider than its box
+# scrolls in that box (the theme's `div.math` cuts off what overflows it).
+NARROW_JS = """
+async () => {
+  // the new width's layout, once the theme's transitions (the sidebar sliding away) are over
+  await new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)));
+  await Promise.all(document.getAnimations().map(a => a.finished.catch(() => null)));
+  const vw = document.documentElement.clientWidth;
+  const problems = [];
+  const root = document.documentElement;
+  if (root.scrollWidth > vw + 1) problems.push(`the page is ${root.scrollWidth}px wide`);
+  const scrolls = el => ['auto', 'scroll'].includes(getComputedStyle(el).overflowX);
+  const scrollBox = el => {
+    for (let a = el.parentElement; a && a !== document.body; a = a.parentElement) {
+      if (scrolls(a)) return a;
+    }
+    return null;
+  };
+  const onScreen = r => r.left >= -1 && r.right <= vw + 1;
+  const hasText = el => Array.from(el.childNodes).some(
+    n => n.nodeType === Node.TEXT_NODE && n.textContent.trim());
+  for (const el of document.body.querySelectorAll('*')) {
+    if (el.closest('mjx-container')) continue;
+    if (!(hasText(el) || ['IMG', 'TABLE'].includes(el.tagName))) continue;
+    if (!el.checkVisibility({visibilityProperty: true, opacityProperty: true})) continue;
+    const r = el.getBoundingClientRect();
+    if (r.width === 0 || onScreen(r)) continue;
+    const box = scrollBox(el);
+    if (box && onScreen(box.getBoundingClientRect())) continue;
+    const text = (el.textContent || el.getAttribute('src') || '').trim().slice(0, 60);
+    problems.push(`<${el.tagName.toLowerCase()}> ${JSON.stringify(text)} spans ` +
+                  `${Math.round(r.left)}..${Math.round(r.right)}px`);
+  }
+  for (const box of document.querySelectorAll('mjx-container[display="true"]')) {
+    if (box.scrollWidth > box.clientWidth + 1 && !scrolls(box)) {
+      problems.push(`a display formula is cut off: ${box.textContent.trim().slice(0, 60)}`);
+    }
+  }
+  return problems;
+}
+"""
+
 IMAGES_JS = """
 async () => {
   const imgs = Array.from(document.images);
@@ -334,6 +416,42 @@ async () => {
   return imgs.map(img => ({src: img.src, ok: img.complete && img.naturalWidth > 0}));
 }
 """
+
+
+class QuietNetwork:
+    """The requests of a browser context, to wait until none is open nor was for a while.
+
+    Playwright's "networkidle" load state comes from Chromium's lifecycle events, and with the
+    request routing of the test it now and then fails to arrive after a page whose requests all
+    finished (it timed out on about one run in two on a busy machine)."""
+
+    def __init__(self, context: object, quiet: float = 0.5) -> None:
+        self.pending: dict[object, str] = {}
+        self.last = time.monotonic()
+        self.quiet = quiet
+        context.on("request", self._opened)
+        context.on("requestfinished", self._closed)
+        context.on("requestfailed", self._closed)
+
+    def _opened(self, request: object) -> None:
+        self.pending[request] = request.url
+        self.last = time.monotonic()
+
+    def _closed(self, request: object) -> None:
+        self.pending.pop(request, None)
+        self.last = time.monotonic()
+
+    def open(self) -> list[str]:
+        return sorted(self.pending.values())
+
+    def wait(self, page: object, timeout: float = 30.0) -> bool:
+        """True once no request has been open for `quiet` seconds; False after `timeout`."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            page.wait_for_timeout(100)  # lets Playwright deliver the request events
+            if not self.pending and time.monotonic() - self.last >= self.quiet:
+                return True
+        return False
 
 
 def test_book_in_headless_chromium(server: str) -> None:
@@ -353,9 +471,10 @@ def test_book_in_headless_chromium(server: str) -> None:
                 executable_path=str(CHROMIUM),
                 headless=True,
                 args=CHROMIUM_ARGS,
-                viewport={"width": 1280, "height": 900},
+                viewport=DESKTOP,
             )
             context.on("request", lambda r: requests.append(r.url))
+            network = QuietNetwork(context)
             # nothing may leave the local server: record such requests (above) and abort them
             context.route(
                 "**/*",
@@ -377,7 +496,8 @@ def test_book_in_headless_chromium(server: str) -> None:
                 rel = path.relative_to(HTML).as_posix()
                 console.clear()
                 page.goto(server + rel, wait_until="load")
-                page.wait_for_load_state("networkidle")
+                if not network.wait(page):
+                    problems.append(f"{rel}: requests still open: {network.open()}")
                 if rel == "index.html":  # a redirect to the root page
                     page.wait_for_url(re.compile(r".*/book/intro\.html$"))
                     continue
@@ -404,7 +524,17 @@ def test_book_in_headless_chromium(server: str) -> None:
                 problems.extend(f"{rel}: solution line {s!r}" for s in solution if s in flat)
                 hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
                 problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, server))
+                for wide in page.evaluate(WIDE_DISPLAYS_JS):
+                    problems.append(
+                        f"{rel}: display {wide['width']}px wide in a {wide['box']}px column "
+                        f"at {DESKTOP['width']}px: {wide['tex']}"
+                    )
                 page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + ".png")))
+                page.set_viewport_size(PHONE)
+                problems.extend(
+                    f"{rel}: at {PHONE['width']}px, {p}" for p in page.evaluate(NARROW_JS)
+                )
+                page.set_viewport_size(DESKTOP)
             context.close()
     finally:
         shutil.rmtree(profile, ignore_errors=True)
