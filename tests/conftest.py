@@ -1,6 +1,6 @@
-"""Test tiers: `make check` runs the tests not marked slow (lint and unit tests; its time is in the README);
-`make test` runs everything. Modules that build the book, execute notebooks or start sandboxed
-kernels are slow as a whole. Fixtures shared by test modules are defined here."""
+"""Test tiers: `make check` runs the tests not marked slow (lint and unit tests; its time is in
+the README); `make test` runs everything. Modules that build the book, execute notebooks or start
+sandboxed kernels are slow as a whole. Fixtures shared by test modules are defined here."""
 
 from __future__ import annotations
 
