@@ -131,7 +131,8 @@ def test_feedback_names_the_function_regime_and_chapter_of_a_failure(course) -> 
     assert "log_se3: for transforms rotating by exactly pi (either of the two twists accepted)" in (
         text
     )
-    assert "the result is off by" in text and "not (-v, -w)" in text
+    assert "the result is off by" in text
+    assert "(-v, -w) is one of them only when v is perpendicular to w" in text
     text = feedback_of(course, "arctan_log_se2")
     assert "log_se2: for transforms rotating by both signs of |theta| pi/2 + 0.05" in text
     assert "use arctan2(sin, cos)" in text
