@@ -114,8 +114,11 @@ def random_rotation_vectors(n: int, rng: np.random.Generator) -> np.ndarray:
     return axes * rng.uniform(0.0, np.pi, size=(n, 1))
 
 
-def speed(batches: list[int], runs: int, rng: np.random.Generator) -> list[Speed]:
-    """Median seconds per call of exp/log of SO(3) and SE(3), ours and SciPy, per batch size."""
+def speed(
+    batches: list[int], runs: int, rng: np.random.Generator, max_calls: int = 5000
+) -> list[Speed]:
+    """Median seconds per call of exp/log of SO(3) and SE(3), ours and SciPy, per batch size
+    (at most ``max_calls`` calls per run: a smoke run takes few)."""
     results = []
     w_all = random_rotation_vectors(max(batches), rng)
     rot_all = scipy_exp(w_all)
@@ -135,7 +138,7 @@ def speed(batches: list[int], runs: int, rng: np.random.Generator) -> list[Speed
             x = data[0] if batch == 1 else data[:batch]
             x_scipy = data_scipy[0] if batch == 1 else data_scipy[:batch]
             # 500 000 rotations per run (at least one call): 10 ... 100 ms of work
-            calls = max(1, min(5000, 500_000 // batch))
+            calls = max(1, min(max_calls, 500_000 // batch))
             mine, scipy = _compare(ours, theirs, x, runs, calls, x_scipy)
             results.append(Speed(name, batch, mine, scipy, runs, calls))
     return results

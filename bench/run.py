@@ -434,7 +434,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_numerics:
         progress(f"speed, batches {batches}")
         allocation = numerics.output_allocation(max(batches), runs)
-        sections.append(speed_table(numerics.speed(batches, runs, rng), allocation))
+        max_calls = 20 if smoke else 5000  # smoke: the rows and their numbers, not the speed
+        sections.append(
+            speed_table(numerics.speed(batches, runs, rng, max_calls=max_calls), allocation)
+        )
         progress(f"accuracy, {samples} samples per regime")
         sections.append(accuracy_table(numerics.accuracy(samples, rng)))
     if not args.skip_grading:
