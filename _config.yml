@@ -79,6 +79,7 @@ html:
 sphinx:
   local_extensions:
     book_assets: book/_ext
+    cached_notebooks: book/_ext
   extra_extensions:
     - sphinx_proof
     - sphinx_exercise

@@ -572,3 +572,59 @@ def broken_links(hrefs: list[str], server: str) -> list[str]:
         if anchor and target.suffix == ".html" and anchor not in ids_of(target):
             broken.append(f"missing anchor {href}")
     return broken
+
+
+CACHED_PAGE = """\
+---
+jupytext:
+  text_representation: {{format_name: myst}}
+kernelspec: {{name: python3, display_name: Python 3}}
+---
+# A page
+
+{prose}
+
+```{{code-cell}} ipython3
+print(6 * 7)
+```
+"""
+
+
+def test_a_rebuild_from_the_execution_cache_writes_the_executed_notebook(tmp_path: Path) -> None:
+    """A rebuild after an edit of a notebook's prose alone takes its outputs from the cache
+    (execute_notebooks: cache); the notebook written for the reader (jupyter_execute/ and the
+    .ipynb download) must still carry them. myst-nb 1.4.0 writes the unexecuted notebook then:
+    shown here without book/_ext/cached_notebooks.py, fixed with it (if myst-nb fixes it, the
+    first assertion fails and the extension can go)."""
+    import subprocess
+    import sys
+
+    source, out = tmp_path / "src", tmp_path / "out"
+    source.mkdir()
+    page = source / "index.md"
+
+    def build(prose: str, fixed: bool) -> nbformat.NotebookNode:
+        extensions = ["myst_nb", *(["cached_notebooks"] if fixed else [])]
+        (source / "conf.py").write_text(
+            f"import sys\nsys.path.insert(0, {str(BOOK / '_ext')!r})\n"
+            f"extensions = {extensions!r}\nnb_execution_mode = 'cache'\n"
+            f"nb_execution_cache_path = {str(tmp_path / 'cache')!r}\n"
+        )
+        page.write_text(CACHED_PAGE.format(prose=prose))
+        done = subprocess.run(
+            [sys.executable, "-m", "sphinx", "-q", "-b", "html", str(source), str(out)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stdout + done.stderr
+        # myst-nb writes the executed notebook beside the HTML folder, as _build/jupyter_execute
+        return nbformat.read(tmp_path / "jupyter_execute" / "index.ipynb", as_version=4)
+
+    def outputs(nb: nbformat.NotebookNode) -> list[str]:
+        return [o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+
+    assert outputs(build("First words.", fixed=True)) == ["42\n"]  # executed: a cache miss
+    assert outputs(build("Other words.", fixed=False)) == []  # cache hit, the bug
+    assert outputs(build("Third words.", fixed=True)) == ["42\n"]  # cache hit, fixed
+    assert "42" in (out / "index.html").read_text()
