@@ -15,6 +15,8 @@ import functools
 import os
 import re
 import shutil
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -596,9 +598,6 @@ def test_a_rebuild_from_the_execution_cache_writes_the_executed_notebook(tmp_pat
     .ipynb download) must still carry them. myst-nb 1.4.0 writes the unexecuted notebook then:
     shown here without book/_ext/cached_notebooks.py, fixed with it (if myst-nb fixes it, the
     first assertion fails and the extension can go)."""
-    import subprocess
-    import sys
-
     source, out = tmp_path / "src", tmp_path / "out"
     source.mkdir()
     page = source / "index.md"
