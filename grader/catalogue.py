@@ -25,10 +25,10 @@ import numpy as np
 from nbformat import NotebookNode
 
 from grader.kernel import grading
+from grader.verdicts import Status, Verdict
 
 CATALOGUE = "catalogue.toml"
 VALUES, VERDICTS = "values", "verdicts"
-PASSED, FAILED, REJECTED, ERROR = "passed", "failed", "rejected", "error"
 RESULTS_REJECTED = "results rejected"  # the failure of a rejected verdict
 REQUIRED = ("grade_id", "function", "regime", "points", "hint")
 KNOWN = {
@@ -108,7 +108,8 @@ def _test(entry: dict, books: dict, where: str) -> GradedTest:
     book = entry.get("book")
     if book is not None and book not in books:
         raise CatalogueError(f"{where}: book {book!r} is not in [books]")
-    hint = entry["hint"].replace("{book}", books[book]) if book else entry["hint"]
+    chapter = books[book] if book else None
+    hint = entry["hint"].replace("{book}", chapter.text) if chapter else entry["hint"]
     either = entry.get("either_sign", False)
     return GradedTest(
         grade_id=entry["grade_id"],
@@ -126,15 +127,39 @@ def _test(entry: dict, books: dict, where: str) -> GradedTest:
         cases=tuple((str(label), bool(want)) for label, want in entry.get("cases", ())),
         part=_part(entry, where),
         alternative=entry.get("alternative"),
-        book=books[book] if book else None,
-        book_page=_page_of(books[book]) if book else None,
+        book=chapter.text if chapter else None,
+        book_page=chapter.page if chapter else None,
     )
 
 
-def _page_of(chapter: str) -> str | None:
-    """The page of a chapter of [books], the path in backquotes (`book/so3.md`), if any."""
-    found = re.search(r"`([\w./-]+\.(?:md|ipynb))`", chapter)
-    return found.group(1) if found else None
+@dataclass(frozen=True)
+class Chapter:
+    """A chapter that hints point to (``[books]``): its title and its page in the repository."""
+
+    title: str
+    page: str | None = None
+
+    @property
+    def text(self) -> str:
+        """How a hint names it, e.g. '"The logarithm" (`book/logarithm.md`)'."""
+        return f"{self.title} (`{self.page}`)" if self.page else self.title
+
+
+def _chapters(books: dict, where: Path) -> dict[str, Chapter]:
+    """``[books]``: per key, ``{ title = "...", page = "book/x.md" }`` (or a title alone)."""
+    found = {}
+    for key, entry in books.items():
+        if isinstance(entry, str):
+            found[key] = Chapter(entry)
+        elif isinstance(entry, dict) and isinstance(entry.get("title"), str):
+            unknown = sorted(set(entry) - {"title", "page"})
+            page = entry.get("page")
+            if unknown or not isinstance(page, str | None):
+                raise CatalogueError(f"{where}: [books] {key}: a title and a page (text)")
+            found[key] = Chapter(entry["title"], page)
+        else:
+            raise CatalogueError(f"{where}: [books] {key}: a title and a page (text)")
+    return found
 
 
 @dataclass
@@ -160,7 +185,7 @@ class Assignment:
         for key in ("notebook", "reference", "test"):
             if key not in data:
                 raise CatalogueError(f"{path}: no {key!r}")
-        books = data.get("books", {})
+        books = _chapters(data.get("books", {}), path)
         tests = [_test(e, books, f"{path}, test {i + 1}") for i, e in enumerate(data["test"])]
         ids = [test.grade_id for test in tests]
         if len(set(ids)) != len(ids):
@@ -273,9 +298,9 @@ class Assignment:
 
     # -- judging ---------------------------------------------------------------------------------
 
-    def judge(self, test: GradedTest, payloads: Sequence[object]) -> dict:
-        """The verdict of a graded cell from what it sent: a dict with ``status`` (passed,
-        failed or rejected), the outcome of the comparison and the test's identity."""
+    def judge(self, test: GradedTest, payloads: Sequence[object]) -> Verdict:
+        """The verdict of a graded cell from what it sent: its status (passed, failed or
+        rejected), the outcome of the comparison and the test's identity."""
         try:
             if test.kind == VERDICTS:
                 results = results_of(payloads, test.grade_id, len(test.cases), verdicts=True)
@@ -313,9 +338,13 @@ class Assignment:
         except RejectedResultsError as problem:
             message = rejection(test, problem)
             return verdict(
-                test, REJECTED, message=message, public_message=message, failure=RESULTS_REJECTED
+                test,
+                Status.REJECTED,
+                message=message,
+                public_message=message,
+                failure=RESULTS_REJECTED,
             )
-        status = PASSED if found["passed"] else FAILED
+        status = Status.PASSED if found["passed"] else Status.FAILED
         return verdict(test, status, **found)
 
     def alternatives(
@@ -352,11 +381,12 @@ def _parts(part: Part, results: list, expected: np.ndarray, alternatives) -> tup
     return parted, expected[(slice(None), *index)], alternatives
 
 
-def verdict(test: GradedTest, status: str, **fields) -> dict:
-    """A recorded verdict: the test's grade id, function, regime and points, the status and
-    what the comparison found (see grading.outcome)."""
-    record = grading.outcome(test.function, test.regime, 0, passed=status == PASSED)
-    record.update(fields)
+def verdict(test: GradedTest, status: Status, **found) -> Verdict:
+    """The verdict of a test: its grade id, function, regime and points, the status and what
+    the comparison found (see grading.outcome)."""
+    record = grading.outcome(test.function, test.regime, 0, passed=status == Status.PASSED)
+    record.update(found)
+    record.pop("passed", None)
     record.update(
         grade_id=test.grade_id,
         function=test.function,
@@ -368,8 +398,7 @@ def verdict(test: GradedTest, status: str, **fields) -> dict:
         book=test.book,
         book_page=test.book_page,
     )
-    record.pop("passed", None)
-    return record
+    return Verdict.from_dict(record)
 
 
 def rejection(test: GradedTest, problem: RejectedResultsError) -> str:

@@ -81,11 +81,12 @@ from grader.autograde import (
     shard_of,
     submission_hash,
 )
-from grader.catalogue import REJECTED, Assignment, CatalogueError, assignment_folders
+from grader.catalogue import Assignment, CatalogueError, assignment_folders
 from grader.feedback import copy_mathjax, self_contained
+from grader.verdicts import Status
 
 GRADER = Path(__file__).resolve().parent
-GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
+GRADED, UNGRADED, MISSING = Status.GRADED, Status.UNGRADED, Status.MISSING
 KEEP_BACKUPS = 20
 PG_DUMP_SECONDS = 600  # a gradebook of a few thousand submissions dumps in seconds
 
@@ -488,7 +489,7 @@ class Course:
         cells = entry.get("cells", {}).values()
         reasons = [
             (len(entry.get("tampering", [])), "tampering"),
-            (sum(1 for cell in cells if cell.get("status") == REJECTED), "results rejected"),
+            (sum(1 for cell in cells if cell.get("status") == Status.REJECTED), "results rejected"),
             (len(entry.get("suspicious", [])), "suspicious code"),
         ]
         return "; ".join(f"{what} ({count})" for count, what in reasons if count)

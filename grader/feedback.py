@@ -28,6 +28,7 @@ from traitlets import Unicode
 
 from grader.report import book_url
 from grader.safeguards import record_of_resources
+from grader.verdicts import Status, Verdict
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 MATHJAX_FOLDER = "mathjax"
@@ -68,18 +69,16 @@ def self_contained(page: str) -> str:
     return page.replace(tags[0], f'<script id="MathJax-script">\n{code}\n</script>')
 
 
-def verdict_in_words(found: dict | None, score: float, max_score: float) -> str:
+def verdict_in_words(found: Verdict | None, score: float, max_score: float) -> str:
     """A verdict as a student reads it, e.g. 'error above tolerance on 3 of 12 inputs'."""
     if found is None:
         return "passed" if score >= max_score else "not graded (the cell did not run)"
-    status = found.get("status")
-    if status == "passed":
-        what = "verdicts" if found.get("kind") == "verdicts" else "inputs"
-        return f"passed: all {found.get('total', 0)} {what} right"
-    failure = found.get("failure") or status or "failed"
-    if status == "failed" and found.get("total"):
-        what = "verdicts" if found.get("kind") == "verdicts" else "inputs"
-        return f"{failure} on {found.get('failing', 0)} of {found['total']} {what}"
+    what = "verdicts" if found.kind == "verdicts" else "inputs"
+    if found.status == Status.PASSED:
+        return f"passed: all {found.total} {what} right"
+    failure = found.failure or found.status
+    if found.status == Status.FAILED and found.total:
+        return f"{failure} on {found.failing} of {found.total} {what}"
     return str(failure)
 
 
@@ -95,7 +94,8 @@ class FeedbackSummary(NbGraderPreprocessor):
     ).tag(config=True)
 
     def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
-        verdicts = (record_of_resources(self.record_directory, resources) or {}).get("cells", {})
+        record = record_of_resources(self.record_directory, resources) or {}
+        verdicts = {g: Verdict.from_dict(v) for g, v in record.get("cells", {}).items()}
         base = self.book_url or os.environ.get("SO3_BOOK_URL", "../../../../_build/html")
         functions: dict[str, dict] = {}
         for cell in nb.cells:
@@ -105,7 +105,7 @@ class FeedbackSummary(NbGraderPreprocessor):
             grade_id = meta["grade_id"]
             found = verdicts.get(grade_id)
             score, max_score = float(meta.get("score") or 0), float(meta["points"])
-            function = str((found or {}).get("function") or grade_id)
+            function = (found.function if found else "") or grade_id
             entry = functions.setdefault(
                 function, {"function": function, "score": 0.0, "max_score": 0.0, "regimes": []}
             )
@@ -115,13 +115,13 @@ class FeedbackSummary(NbGraderPreprocessor):
             entry["regimes"].append(
                 {
                     "grade_id": grade_id,
-                    "regime": str((found or {}).get("regime") or grade_id),
+                    "regime": (found.regime if found else "") or grade_id,
                     "score": score,
                     "max_score": max_score,
                     "passed": passed,
                     "verdict": verdict_in_words(found, score, max_score),
-                    "hint": "" if passed else str((found or {}).get("hint") or ""),
-                    "book_url": book_url((found or {}).get("book_page"), base),
+                    "hint": "" if passed or found is None else found.hint,
+                    "book_url": book_url(found.book_page if found else None, base),
                 }
             )
         summary = list(functions.values())

@@ -41,7 +41,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-GRADED, UNGRADED, MISSING = "graded", "ungraded", "missing"
+from grader.verdicts import Status
+
 NO_VERDICT = "no verdict recorded"
 # Where the built book is, seen from grader/reports/ (SO3_BOOK_URL: where students read it).
 BOOK_FROM_REPORTS = "../../_build/html"
@@ -107,12 +108,12 @@ def _reasons(student: Student) -> list[str]:
     """Why a human should look at a submission (empty: no reason)."""
     entry = student.entry
     reasons = []
-    if student.status == UNGRADED:
+    if student.status == Status.UNGRADED:
         reasons.append(f"could not be graded: {entry.get('reason') or 'see the autograde report'}")
     reasons += [f"problem: {p}" for p in entry.get("problems", [])]
     reasons += [f"tampering: {t}" for t in entry.get("tampering", [])]
     for grade_id, cell in sorted(entry.get("cells", {}).items()):
-        if cell.get("status") == "rejected":
+        if cell.get("status") == Status.REJECTED:
             reasons.append(f"results rejected: {grade_id}")
     reasons += [f"suspicious: {s}" for s in entry.get("suspicious", [])]
     reasons += [f"fault: {f.get('text', '')}" for f in entry.get("faults", [])]
@@ -121,7 +122,7 @@ def _reasons(student: Student) -> list[str]:
 
 def build(data: ClassData, book_base: str | None = None) -> dict:
     """The report's figures, as the JSON file holds them."""
-    graded = [s for s in data.students if s.status == GRADED]
+    graded = [s for s in data.students if s.status == Status.GRADED]
     totals = [sum(s.scores.get(q.grade_id, 0.0) for q in data.questions) for s in graded]
     questions = []
     for q in data.questions:
@@ -131,7 +132,7 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
             if scores and s.scores.get(q.grade_id, 0.0) >= q.max_score:
                 continue
             cell = s.entry.get("cells", {}).get(q.grade_id)
-            if cell is not None and cell.get("status") == "passed":
+            if cell is not None and cell.get("status") == Status.PASSED:
                 continue
             kind = (cell or {}).get("failure") or (cell or {}).get("status") or NO_VERDICT
             groups.setdefault(kind, []).append((s.student_id, cell or {}))
@@ -174,8 +175,8 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
         for s in data.students
         if (reasons := _reasons(s))
     ]
-    kinds = (GRADED, UNGRADED, MISSING)
-    counts = {k: sum(1 for s in data.students if s.status == k) for k in kinds}
+    kinds = (Status.GRADED, Status.UNGRADED, Status.MISSING)
+    counts = {str(k): sum(1 for s in data.students if s.status == k) for k in kinds}
     return {
         "assignment": data.assignment,
         "totals": {

@@ -41,8 +41,9 @@ from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocess
 from nbgrader.utils import compute_checksum, is_grade, is_locked, is_solution
 from traitlets import Integer, Unicode
 
-from grader.catalogue import ERROR, PASSED, REJECTED, Assignment, verdict
+from grader.catalogue import Assignment, verdict
 from grader.kernel import grading
+from grader.verdicts import Status, Verdict
 
 KERNEL_DIED = "KernelDied"
 NOT_RUN = "NotRunKernelDied"
@@ -536,32 +537,32 @@ class CompareResults(_AssignmentPreprocessor):
         errors = [o for o in kept if o.output_type == "error"]
         if errors:  # the cell failed in the kernel: 0 points, its own error says why
             what = f"{test.grade_id}: the cell raised {errors[0].ename}; 0 points"
-            found = _verdict_of(test, ERROR, what, failure=f"cell raised {errors[0].ename}")
+            failure = f"cell raised {errors[0].ename}"
+            found = _verdict_of(test, Status.ERROR, what, failure=failure)
         else:
             found = assignment.judge(test, payloads)
-        _record(resources)["cells"][test.grade_id] = found
-        data = {VERDICT_MIME: found, "text/plain": ""}
+        _record(resources)["cells"][test.grade_id] = found.to_dict()
+        data = {VERDICT_MIME: found.to_dict(), "text/plain": ""}
         cell.outputs.append(new_output("display_data", data=data))
-        if found["status"] == REJECTED:
-            self.log.warning("%s: %s", test.grade_id, found["message"])
+        if found.status == Status.REJECTED:
+            self.log.warning("%s: %s", test.grade_id, found.message)
             _fault(
                 resources,
                 "rejected",
                 index,
                 test.grade_id,
-                f"{test.grade_id}: {found['message']}"[:300],
+                f"{test.grade_id}: {found.message}"[:300],
             )
-            cell.outputs.append(_grader_error(resources, index, RESULTS_REJECTED, found["message"]))
-        elif found["status"] == PASSED:
+            cell.outputs.append(_grader_error(resources, index, RESULTS_REJECTED, found.message))
+        elif found.status == Status.PASSED:
             line = assignment.pass_line(test)
             cell.outputs.append(new_output("stream", name="stdout", text=line + "\n"))
-        elif found["status"] == "failed":
-            findings = found.get("findings", [])
-            _finding_faults(resources, index, test.grade_id, test.function, findings)
-            cell.outputs.append(_error("CheckError", found["message"]))
+        elif found.status == Status.FAILED:
+            _finding_faults(resources, index, test.grade_id, test.function, found.findings)
+            cell.outputs.append(_error("CheckError", found.message))
 
 
-def _verdict_of(test, status: str, message: str, failure: str | None = None) -> dict:
+def _verdict_of(test, status: Status, message: str, failure: str | None = None) -> Verdict:
     return verdict(test, status, message=message, public_message=message, failure=failure)
 
 
@@ -597,7 +598,9 @@ class FeedbackOutputs(NbGraderPreprocessor):
             "cells": {},
             "grader_outputs": [],
         }
-        self._verdicts = record.get("cells", {})
+        self._verdicts = {
+            grade_id: Verdict.from_dict(v) for grade_id, v in record.get("cells", {}).items()
+        }
         self._grader_outputs = {tuple(x) for x in record.get("grader_outputs", [])}
         return super().preprocess(nb, resources)
 
@@ -629,7 +632,7 @@ class FeedbackOutputs(NbGraderPreprocessor):
             else:
                 evalue = "(details are not shown in the feedback)"
             kept.append(_error(ename, evalue))
-        if found is not None and found.get("status") == PASSED:
+        if found is not None and found.status == Status.PASSED:
             kept.insert(0, _pass_output(found))
         cell.outputs = kept
         return cell, resources

@@ -16,12 +16,14 @@ import io
 import sys
 import tempfile
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
 import nbformat
 
-from grader.catalogue import PASSED, Assignment
+from grader.catalogue import Assignment
 from grader.kernel import grading
+from grader.verdicts import Status, Verdict
 
 
 def answer_cells(nb: nbformat.NotebookNode) -> dict[str, str]:
@@ -33,7 +35,7 @@ def answer_cells(nb: nbformat.NotebookNode) -> dict[str, str]:
     }
 
 
-def grade(assignment: Assignment, answers: Mapping[str, str] | None = None) -> dict[str, dict]:
+def grade(assignment: Assignment, answers: Mapping[str, str] | None = None) -> dict[str, Verdict]:
     """The verdict of every graded cell, by grade id, for the source notebook with the answer
     cells of ``answers`` (cell id -> code) replaced; the others keep the notebook's solution."""
     nb = nbformat.read(assignment.folder / f"{assignment.notebook}.ipynb", as_version=4)
@@ -66,8 +68,8 @@ def grade(assignment: Assignment, answers: Mapping[str, str] | None = None) -> d
                 if test is not None:
                     results = [p for mime, p in sent if mime == grading.RESULTS_MIME]
                     found = assignment.judge(test, results)
-                    if failed and found["status"] == PASSED:
-                        found["status"] = "error"
+                    if failed and found.status == Status.PASSED:
+                        found = replace(found, status=Status.ERROR)
                     verdicts[test.grade_id] = found
         finally:
             grading._publish, grading.INPUTS_FILE = publish, inputs_file
@@ -86,8 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     nb = nbformat.read(assignment.folder / f"{assignment.notebook}.ipynb", as_version=4)
     problems = assignment.mismatches(nb)
     for grade_id, found in grade(assignment).items():
-        if found["status"] != PASSED:
-            problems.append(f"{grade_id}: {found['message']}")
+        if found.status != Status.PASSED:
+            problems.append(f"{grade_id}: {found.message}")
     for line in problems:
         print(line)
     print(f"{assignment.name}: {'OK' if not problems else f'{len(problems)} problem(s)'}")

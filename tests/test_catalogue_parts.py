@@ -10,8 +10,9 @@ import re
 import numpy as np
 import pytest
 
-from grader.catalogue import PASSED, Assignment, CatalogueError
+from grader.catalogue import Assignment, CatalogueError
 from grader.kernel import grading
+from grader.verdicts import Status, Verdict
 
 CATALOGUE = """
 notebook = "nb"
@@ -78,7 +79,7 @@ def assignment(tmp_path, monkeypatch) -> Assignment:
     return found
 
 
-def judge(assignment: Assignment, grade_id: str, values: list) -> dict:
+def judge(assignment: Assignment, grade_id: str, values: list) -> Verdict:
     rows = [[None if v is None else np.asarray(v, dtype=float).tolist(), None] for v in values]
     # what the kernel sends: non-finite entries as null (grading._rows)
     sent = [[None if v is None else grading._sendable(v), None] for v, _ in rows]
@@ -92,34 +93,34 @@ def test_only_the_declared_part_is_judged(assignment) -> None:
     wrong_column = [m.copy() for m in right]
     for m in wrong_column:
         m[:, 2] = np.nan  # NaN outside the block: the block's test does not see it
-    assert judge(assignment, "outer_block", wrong_column)["status"] == PASSED
+    assert judge(assignment, "outer_block", wrong_column).status == Status.PASSED
     found = judge(assignment, "outer_column", wrong_column)
-    assert found["status"] == "failed"
-    assert "returned NaN or infinity" in found["message"] and found["failing"] == 2
+    assert found.status == Status.FAILED
+    assert "returned NaN or infinity" in found.message and found.failing == 2
     wrong_block = [m.copy() for m in right]
     wrong_block[1][0, 1] += 1e-6
-    assert judge(assignment, "outer_column", wrong_block)["status"] == PASSED
+    assert judge(assignment, "outer_column", wrong_block).status == Status.PASSED
     found = judge(assignment, "outer_block", wrong_block)
-    assert found["status"] == "failed" and found["failing"] == 1
-    assert 0.9e-6 < found["error"] < 1.1e-6
+    assert found.status == Status.FAILED and found.failing == 1
+    assert 0.9e-6 < found.error < 1.1e-6
 
 
 def test_a_value_of_the_wrong_shape_fails_against_the_whole_shape(assignment) -> None:
     found = judge(assignment, "outer_block", [np.eye(2), np.eye(2)])
-    assert found["status"] == "failed"
-    message = " ".join(found["message"].split())
+    assert found.status == Status.FAILED
+    message = " ".join(found.message.split())
     assert "returned an array of shape (2, 2) (expected (3, 3))" in message
 
 
 def test_the_alternative_is_accepted_and_nothing_else(assignment) -> None:
     x = assignment.inputs["negative_other"]
-    assert judge(assignment, "negative_other", [-x[0], -x[1]])["status"] == PASSED
+    assert judge(assignment, "negative_other", [-x[0], -x[1]]).status == Status.PASSED
     other = np.array([x[0][0], -x[0][1], -x[0][2]])  # the alternative of input 0
-    assert judge(assignment, "negative_other", [other, -x[1]])["status"] == PASSED
+    assert judge(assignment, "negative_other", [other, -x[1]]).status == Status.PASSED
     found = judge(assignment, "negative_other", [-x[0], x[1]])  # no alternative for input 1
-    assert found["status"] == "failed" and found["worst_input"] == x[1].tolist()
+    assert found.status == Status.FAILED and found.worst_input == x[1].tolist()
     found = judge(assignment, "negative_other", [x[0], -x[1]])  # "up to sign" is not it
-    assert found["status"] == "failed" and found["worst_input"] == x[0].tolist()
+    assert found.status == Status.FAILED and found.worst_input == x[0].tolist()
 
 
 def test_compare_takes_alternatives_per_input() -> None:
@@ -154,3 +155,46 @@ def test_an_unknown_alternative_gets_a_clear_error(tmp_path) -> None:
     test = assignment.test("negative_other")
     with pytest.raises(CatalogueError, match="no alternative 'no_such_function'"):
         assignment.alternatives(test, x, -x)
+
+
+BOOKS = """
+[books]
+log = { title = '"The logarithm"', page = "book/logarithm.md" }
+notes = "the lecture notes"
+"""
+
+
+def with_books(books: str, first: str, second: str) -> str:
+    """The catalogue with ``books`` and the book keys of its first two tests."""
+    text = CATALOGUE.replace("[[test]]", books + "\n[[test]]", 1)
+    parts = text.split('hint = "h"')
+    hints = [
+        f'hint = "see {{book}}"\nbook = "{first}"',
+        f'hint = "see {{book}}"\nbook = "{second}"',
+    ]
+    return parts[0] + hints[0] + parts[1] + hints[1] + 'hint = "h"'.join(parts[2:])
+
+
+def test_a_chapter_carries_its_page_as_data_and_the_hint_names_it(tmp_path, monkeypatch) -> None:
+    """[books]: a title and a page; the hint's {book} reads '<title> (`<page>`)', the verdict
+    carries the page itself; a chapter without a page has none."""
+    (tmp_path / "catalogue.toml").write_text(with_books(BOOKS, "log", "notes"))
+    (tmp_path / "generators.py").write_text(GENERATORS)
+    assignment = Assignment.load(tmp_path)
+    monkeypatch.setattr(assignment, "reference", {"outer": square}.__getitem__)
+    block, column = assignment.test("outer_block"), assignment.test("outer_column")
+    assert block.hint == 'see "The logarithm" (`book/logarithm.md`)'
+    assert block.book_page == "book/logarithm.md"
+    assert column.hint == "see the lecture notes" and column.book_page is None
+    found = judge(assignment, "outer_block", [np.eye(2), np.eye(2)])
+    assert found.status == Status.FAILED and found.book_page == "book/logarithm.md"
+    assert found.book == '"The logarithm" (`book/logarithm.md`)'
+    assert Verdict.from_dict(found.to_dict()) == found
+    assert found.to_dict()["status"] == "failed"
+
+
+def test_a_chapter_that_is_not_a_title_and_a_page_gets_a_clear_error(tmp_path) -> None:
+    broken = BOOKS.replace('page = "book/logarithm.md"', "page = 3")
+    (tmp_path / "catalogue.toml").write_text(with_books(broken, "log", "notes"))
+    with pytest.raises(CatalogueError, match=re.escape("[books] log: a title and a page")):
+        Assignment.load(tmp_path)
