@@ -2,9 +2,11 @@
 
 They call your functions and compare what they return; they hold no solution and no expected
 value of a graded test. Each call of one of your functions may compute for at most
-``CALL_TIME_LIMIT`` seconds of CPU time (and, waiting included, at most ``CALL_WALL_FACTOR``
-times as long on the clock). Warnings and text printed to stderr inside your functions are
-captured, so they cannot fail a test by themselves (NaN, an exception or a wrong number does).
+``CALL_TIME_LIMIT`` seconds of CPU time (2 s, or what the environment variable
+``SO3_CALL_TIME_LIMIT`` says: the grader may set it) and, waiting included, at most
+``CALL_WALL_FACTOR`` times as long on the clock. Warnings and text printed to stderr inside
+your functions are captured, so they cannot fail a test by themselves (NaN, an exception or a
+wrong number does).
 A call that uses a library routine doing the job of the exercise (SciPy's expm/logm,
 scipy.spatial.transform's Rotation, mpmath's expm/logm, SymPy's Matrix.exp/log, Quaternion or
 frame rotations) fails the test, however the routine was imported.
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import os
 import signal
 import sys
@@ -34,7 +37,28 @@ import warnings
 
 import numpy as np
 
-CALL_TIME_LIMIT = 2.0  # seconds of CPU time per call of one of your functions
+# The environment variable that sets CALL_TIME_LIMIT (the grader passes it into the kernel).
+CALL_TIME_SETTING = "SO3_CALL_TIME_LIMIT"
+CALL_TIME_DEFAULT = 2.0
+
+
+def seconds_from_env(name: str, default: float) -> float:
+    """A positive, finite number of seconds from the environment variable ``name``, or
+    ``default`` when it is unset or empty."""
+    raw = os.environ.get(name, "").strip()
+    if not raw:
+        return default
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive number of seconds, got {raw!r}")
+    return value
+
+
+# seconds of CPU time per call of one of your functions
+CALL_TIME_LIMIT = seconds_from_env(CALL_TIME_SETTING, CALL_TIME_DEFAULT)
 CALL_WALL_FACTOR = 10  # a call that waits ends after this many times its CPU limit on the clock
 LINE_WIDTH = 95
 MAX_PROBLEM_CHARS = 2000

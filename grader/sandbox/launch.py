@@ -53,7 +53,9 @@ that the kernel can write, together), ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB
 ``GRADER_SANDBOX_READONLY`` [grading.py,grading-inputs.npz] (comma-separated file names),
 ``GRADER_SANDBOX_TOTAL_MEMORY_BYTES`` [= GRADER_SANDBOX_MEMORY_BYTES] and
 ``GRADER_SANDBOX_PIDS`` [NPROC + 8] (the kernel's cgroup), ``GRADER_SANDBOX_CGROUP`` [auto]
-(``auto``: a cgroup when the machine allows one, ``required``, ``off``).
+(``auto``: a cgroup when the machine allows one, ``required``, ``off``). Of the grading
+process's other settings, only those of ``PASSED_SETTINGS`` reach the kernel
+(``SO3_CALL_TIME_LIMIT``, the CPU time per call of a student function, read by ``grading.py``).
 
 When the kernel reaches one of these bounds (scratch full, output to its standard streams cut,
 wall-clock limit), the launcher says so on stderr and in ``<connection file>.sandbox`` (JSON,
@@ -94,6 +96,9 @@ HIDDEN_PACKAGES = ("scipy",)
 # Files of the working directory that the kernel may read but not change: the test helpers
 # released beside every notebook and the inputs the grader writes for the graded tests.
 READONLY_FILES = ("grading.py", "grading-inputs.npz")
+# Settings of the grading process passed on, as they are, into the kernel's (otherwise cleared)
+# environment: the CPU time per call of a student function (read by grading.py).
+PASSED_SETTINGS = ("SO3_CALL_TIME_LIMIT",)
 CGROUP_ROOT = Path("/sys/fs/cgroup")
 CGROUP_MODES = ("auto", "required", "off")
 # bubblewrap's own processes (two per bwrap: the one outside and the namespace's init), setpriv.
@@ -660,6 +665,11 @@ def build_command(
         # Read by kernel_startup.py: characters of output one cell may send.
         "GRADER_SANDBOX_OUTPUT_CHARS": str(limits["output"]),
     }
+    # Read by the course's test helpers (grader/kernel/grading.py): the CPU time one call of a
+    # student function may take, when the grading process sets one (grader/nbgrader_config.py).
+    for name in PASSED_SETTINGS:
+        if os.environ.get(name):
+            env[name] = os.environ[name]
     cmd.append("--clearenv")
     for key, value in env.items():
         cmd += ["--setenv", key, value]
