@@ -31,7 +31,7 @@ grading it backs up the gradebook (``grader/backups/``); for each student it nam
 with read-only or test cells, faults (kernel death, time-outs, cut output, errors outside the
 tests) and library shortcuts, and writes all of it to ``grader/reports/autograde-<assignment>.json``
 and ``.txt`` (rebuilt from what is recorded after every student), with the verdict of every
-graded cell as the grader recorded it (``safeguards.record_path``). ``grades`` and ``report``
+graded cell as the grader recorded it (``records.record_path``). ``grades`` and ``report``
 read the same records; nothing re-inspects a submission's results after autograde.
 ``--student NAME`` (repeatable) grades only those students.
 """
@@ -67,7 +67,7 @@ from traitlets.config import Config
 from traitlets.config.loader import PyFileConfigLoader
 
 from grader import report as class_report
-from grader import safeguards
+from grader import inspection, records
 from grader.autograde import (
     Outcome,
     Progress,
@@ -472,8 +472,8 @@ class Course:
                 entry["problems"].append(f"{path.name} has no cells")
             released = self.released_notebook(assignment, path.name)
             prefix = "" if len(self.notebook_names(assignment)) == 1 else f"{name}: "
-            entry["tampering"] += [prefix + t for t in safeguards.tampering(submitted, released)]
-            entry["suspicious"] += [prefix + t for t in safeguards.suspicious(submitted)]
+            entry["tampering"] += [prefix + t for t in inspection.tampering(submitted, released)]
+            entry["suspicious"] += [prefix + t for t in inspection.suspicious(submitted)]
         return entry
 
     def review(self, assignment: str, student: str, reports: dict | None = None) -> str:
@@ -495,7 +495,7 @@ class Course:
         return "; ".join(f"{what} ({count})" for count, what in reasons if count)
 
     def record_of(self, assignment: str, student: str, notebook: str) -> Path:
-        return safeguards.record_path(self.record_directory(), assignment, student, notebook)
+        return records.record_path(self.record_directory(), assignment, student, notebook)
 
     def recorded(self, assignment: str, student: str) -> dict:
         """What the grader recorded while grading a submission: the faults (kind, cell, text)
@@ -504,12 +504,13 @@ class Course:
         faults, cells = [], {}
         names = self.notebook_names(assignment)
         for name in names:
-            record = safeguards.read_record(self.record_of(assignment, student, name)) or {}
+            record = records.read_record(self.record_of(assignment, student, name))
+            record = record or records.Record()
             prefix = "" if len(names) == 1 else f"{name}: "
-            for fault in record.get("faults", []):
+            for fault in record.faults:
                 faults.append({**fault, "text": prefix + fault["text"], "notebook": name})
-            for grade_id, verdict in record.get("cells", {}).items():
-                cells[prefix + grade_id] = {**verdict, "notebook": name}
+            for grade_id, verdict in record.verdicts.items():
+                cells[prefix + grade_id] = {**verdict.to_dict(), "notebook": name}
         return {"faults": faults, "cells": cells}
 
     def write_report(self, report: dict) -> list[Path]:

@@ -3,32 +3,29 @@
 nbgrader's own feedback machinery does the work: ``GenerateFeedback`` runs the preprocessors of
 ``nbgrader_config.py`` and renders nbgrader's HTML exporter with the template
 ``grader/templates/course_feedback.html.j2`` (an extension of nbgrader's ``feedback``
-template). The
-preprocessor ``FeedbackSummary``, after nbgrader's ``GetGrades``, puts in the resources, per
-function, its points and per regime the verdict in words, the hint and the book chapter, from
-the grader's record of the notebook (``safeguards.record_path``) and the scores nbgrader read
-from the gradebook. Only the public message of a verdict is used: no hidden test, no expected
-value. The template shows it in place of nbgrader's list of test cells and leaves out the
-read-only code cells; MathJax 3 (from the package ``sphinx-mathjax-offline``, which the book
-uses too) is copied next to each feedback page by ``copy_mathjax``. nbgrader's exchange hands a
-student the page alone, so the page returned through it has MathJax inside (``self_contained``).
+template). The preprocessor ``FeedbackSummary`` (``grader/preprocessors.py``), after
+nbgrader's ``GetGrades``, puts in the resources the ``summary`` of this module: per function,
+its points and per regime the verdict in words, the hint and the book chapter, from the
+grader's record of the notebook (``records.record_path``) and the scores nbgrader read from the
+gradebook. Only the public message of a verdict is used: no hidden test, no expected value.
+The template shows it in place of nbgrader's list of test cells and leaves out the read-only
+code cells; MathJax 3 (from the package ``sphinx-mathjax-offline``, which the book uses too) is
+copied next to each feedback page by ``copy_mathjax``. nbgrader's exchange hands a student the
+page alone, so the page returned through it has MathJax inside (``self_contained``).
 """
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 from pathlib import Path
-
-from nbformat import NotebookNode
-from nbgrader.preprocessors import NbGraderPreprocessor
-from nbgrader.utils import is_grade
-from traitlets import Unicode
+from typing import TYPE_CHECKING
 
 from grader.report import book_url
-from grader.safeguards import record_of_resources
 from grader.verdicts import Status, Verdict
+
+if TYPE_CHECKING:
+    from nbformat import NotebookNode
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 MATHJAX_FOLDER = "mathjax"
@@ -82,52 +79,40 @@ def verdict_in_words(found: Verdict | None, score: float, max_score: float) -> s
     return str(failure)
 
 
-class FeedbackSummary(NbGraderPreprocessor):
-    """After ``GetGrades``: the summary of the feedback page in ``resources['course_summary']``
-    (functions in the order of the notebook, their points and regimes)."""
-
-    record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
-    book_url = Unicode(
-        "",
-        help="address of the built book as students read it (default: SO3_BOOK_URL, or the "
-        "book built in the course folder, seen from the feedback folder)",
-    ).tag(config=True)
-
-    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
-        record = record_of_resources(self.record_directory, resources) or {}
-        verdicts = {g: Verdict.from_dict(v) for g, v in record.get("cells", {}).items()}
-        base = self.book_url or os.environ.get("SO3_BOOK_URL", "../../../../_build/html")
-        functions: dict[str, dict] = {}
-        for cell in nb.cells:
-            meta = cell.get("metadata", {}).get("nbgrader", {})
-            if not is_grade(cell) or not meta.get("points"):
-                continue
-            grade_id = meta["grade_id"]
-            found = verdicts.get(grade_id)
-            score, max_score = float(meta.get("score") or 0), float(meta["points"])
-            function = (found.function if found else "") or grade_id
-            entry = functions.setdefault(
-                function, {"function": function, "score": 0.0, "max_score": 0.0, "regimes": []}
-            )
-            entry["score"] += score
-            entry["max_score"] += max_score
-            passed = score >= max_score
-            entry["regimes"].append(
-                {
-                    "grade_id": grade_id,
-                    "regime": (found.regime if found else "") or grade_id,
-                    "score": score,
-                    "max_score": max_score,
-                    "passed": passed,
-                    "verdict": verdict_in_words(found, score, max_score),
-                    "hint": "" if passed or found is None else found.hint,
-                    "book_url": book_url(found.book_page if found else None, base),
-                }
-            )
-        summary = list(functions.values())
-        resources["course_summary"] = {
-            "functions": summary,
-            "to_fix": [f["function"] for f in summary if f["score"] < f["max_score"]],
-            "mathjax": f"{MATHJAX_FOLDER}/{MATHJAX_FILE}",
-        }
-        return nb, resources
+def summary(nb: NotebookNode, verdicts: dict[str, Verdict], base: str) -> dict:
+    """The summary of a feedback page: the functions in the order of the notebook, their points
+    and regimes (``verdicts`` by grade id, the scores from nbgrader's ``GetGrades``), the
+    functions to fix and where MathJax is; ``base`` is the address of the built book."""
+    functions: dict[str, dict] = {}
+    for cell in nb.cells:
+        meta = cell.get("metadata", {}).get("nbgrader", {})
+        if not meta.get("grade") or not meta.get("points"):
+            continue
+        grade_id = meta["grade_id"]
+        found = verdicts.get(grade_id)
+        score, max_score = float(meta.get("score") or 0), float(meta["points"])
+        function = (found.function if found else "") or grade_id
+        entry = functions.setdefault(
+            function, {"function": function, "score": 0.0, "max_score": 0.0, "regimes": []}
+        )
+        entry["score"] += score
+        entry["max_score"] += max_score
+        passed = score >= max_score
+        entry["regimes"].append(
+            {
+                "grade_id": grade_id,
+                "regime": (found.regime if found else "") or grade_id,
+                "score": score,
+                "max_score": max_score,
+                "passed": passed,
+                "verdict": verdict_in_words(found, score, max_score),
+                "hint": "" if passed or found is None else found.hint,
+                "book_url": book_url(found.book_page if found else None, base),
+            }
+        )
+    found = list(functions.values())
+    return {
+        "functions": found,
+        "to_fix": [f["function"] for f in found if f["score"] < f["max_score"]],
+        "mathjax": f"{MATHJAX_FOLDER}/{MATHJAX_FILE}",
+    }

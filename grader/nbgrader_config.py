@@ -41,11 +41,11 @@ c = get_config()  # noqa: F821 (provided by traitlets when it loads this file)
 GRADER = Path(__file__).resolve().parent
 ROOT = GRADER.parent
 
-from grader.feedback import FeedbackSummary  # noqa: E402 (after get_config, as below)
-from grader.safeguards import (  # noqa: E402 (after get_config, as traitlets loads this file)
+from grader.preprocessors import (  # noqa: E402 (after get_config, as traitlets loads this file)
     ClearHiddenTestsOfTestCells,
     CompareResults,
     FeedbackOutputs,
+    FeedbackSummary,
     ProvideInputs,
     RestoreCells,
     SafeExecute,

@@ -1,5 +1,7 @@
-"""grader/safeguards.py without a kernel: the tampering comparison and the suspicious-code list
-(the kernels and nbgrader are exercised by tests/test_grading_adversarial.py)."""
+"""The safeguards without a kernel: the tampering comparison and the suspicious-code list
+(grader/inspection.py), the feedback's filtering, the judging of a graded cell and its one
+recorded verdict (grader/preprocessors.py, grader/records.py); the kernels and nbgrader are
+exercised by tests/test_grading_adversarial.py."""
 
 from __future__ import annotations
 
@@ -10,7 +12,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from grader import safeguards
+from grader import inspection, preprocessors, records
+from grader.verdicts import Status
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,29 +41,29 @@ def released() -> nbformat.NotebookNode:
 def test_an_untouched_submission_with_an_answer_has_no_tampering(released) -> None:
     submitted = copy.deepcopy(released)
     submitted.cells[1].source = "x = 2"
-    assert safeguards.tampering(submitted, released) == []
+    assert inspection.tampering(submitted, released) == []
 
 
 def test_each_kind_of_tampering_is_named(released) -> None:
     submitted = copy.deepcopy(released)
     submitted.cells[2].source = "pass"
-    assert safeguards.tampering(submitted, released) == ["test cell test_x was modified"]
+    assert inspection.tampering(submitted, released) == ["test cell test_x was modified"]
     submitted = copy.deepcopy(released)
     submitted.cells[2].metadata.nbgrader["points"] = 5
-    assert safeguards.tampering(submitted, released) == [
+    assert inspection.tampering(submitted, released) == [
         "test cell test_x had its points changed to 5 (released: 2)",
         "test cell test_x was modified (checksum differs)",
     ]
     submitted = copy.deepcopy(released)
     del submitted.cells[0]
     submitted.cells.append(copy.deepcopy(submitted.cells[-1]))
-    assert safeguards.tampering(submitted, released) == [
+    assert inspection.tampering(submitted, released) == [
         "read-only cell intro was deleted",
         "test cell test_x was duplicated (2 copies)",
     ]
     submitted = copy.deepcopy(released)
     submitted.cells[2].metadata.nbgrader["grade_id"] = "bonus"
-    assert safeguards.tampering(submitted, released) == [
+    assert inspection.tampering(submitted, released) == [
         "cell with unknown grade id 'bonus' (renamed or invented)",
         "test cell test_x was deleted",
     ]
@@ -69,7 +72,7 @@ def test_each_kind_of_tampering_is_named(released) -> None:
 def test_suspicious_code_is_listed_and_ordinary_code_is_not() -> None:
     def listed(source: str) -> list[str]:
         nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(source)])
-        return safeguards.suspicious(nb)
+        return inspection.suspicious(nb)
 
     assert listed("np.max = lambda *a, **k: 0.0") == [
         "cell 1 mentions an assignment to a library's attribute"
@@ -115,10 +118,10 @@ def test_feedback_keeps_what_the_grader_recorded_and_drops_the_students_text(tmp
         "cells": {"f_hidden": {"status": "failed", "public_message": "g: public"}},
         "grader_outputs": [[2, "KernelDied", "the kernel died"]],
     }
-    path = safeguards.record_path(tmp_path, "a", "s", "nb")
+    path = records.record_path(tmp_path, "a", "s", "nb")
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps(record))
-    feedback = safeguards.FeedbackOutputs(record_directory=str(tmp_path))
+    feedback = preprocessors.FeedbackOutputs(record_directory=str(tmp_path))
     resources = {"nbgrader": {"assignment": "a", "student": "s", "notebook": "nb"}}
     nb, _ = feedback.preprocess(nb, resources)
     shown = json.dumps(nb.cells[0].outputs + nb.cells[1].outputs + nb.cells[2].outputs)
@@ -152,13 +155,84 @@ def test_the_report_names_every_shortcut_the_helpers_emit() -> None:
         result = grading.compare("exp_so3", "for tiny angles (|w| = 0)", [[0.0, 0.0, 0.0]],
                                  [(None, found)], [[[1.0]]], atol=0)  # fmt: skip
         resources: dict = {}
-        safeguards._finding_faults(resources, 4, "exp_so3_tiny", "exp_so3", result["findings"])
-        (fault,) = resources["grading_record"]["faults"]
+        preprocessors._finding_faults(resources, 4, "exp_so3_tiny", "exp_so3", result["findings"])
+        (fault,) = resources["grading_record"].faults
         assert fault["text"] == f"shortcut in exp_so3_tiny: exp_so3 calls {label}", fault
         assert (fault["kind"], fault["cell"], fault["index"]) == ("shortcut", "exp_so3_tiny", 4)
     # a failure that is not a shortcut (even one whose text says "calls") is no shortcut fault
     raised = grading.problem("raised", "raised ValueError: calls nothing", error="ValueError")
     result = grading.compare("hat", "r", [[1.0]], [(None, raised)], [[1.0]], atol=0)
     resources = {}
-    safeguards._finding_faults(resources, 0, "hat_generic", "hat", result["findings"])
+    preprocessors._finding_faults(resources, 0, "hat_generic", "hat", result["findings"])
     assert "grading_record" not in resources
+
+
+CATALOGUE = """
+notebook = "nb"
+reference = "numpy"
+
+[[test]]
+grade_id = "negative_all"
+function = "negative"
+regime = "for all inputs"
+points = 1
+generator = "pairs"
+atol = 1e-12
+hint = "flip the sign"
+"""
+GENERATORS = """
+import numpy as np
+
+
+def pairs(rng):
+    return np.array([[1.0, 2.0], [3.0, -4.0]])
+"""
+
+
+@pytest.mark.parametrize("right", [True, False])
+def test_a_verdict_is_recorded_once_and_the_feedback_shows_its_message(tmp_path, right) -> None:
+    """CompareResults judges what a graded cell sent: the verdict goes to the record (its one
+    copy; no output of the notebook holds it), the cell keeps the pass line or a CheckError
+    with the message; the feedback shows the pass line or the public message."""
+    from nbformat.v4 import new_code_cell, new_output
+
+    from grader.kernel import grading
+
+    folder = tmp_path / "notebooks" / "a"
+    folder.mkdir(parents=True)
+    (folder / "catalogue.toml").write_text(CATALOGUE)
+    (folder / "generators.py").write_text(GENERATORS)
+    values = [[-1.0, -2.0], [-3.0, 4.0]] if right else [[-1.0, -2.0], [3.0, 4.0]]
+    sent = {"grade_id": "negative_all", "results": [[v, None] for v in values]}
+    cell = new_code_cell(
+        "grading.report('negative_all', negative)",
+        metadata=meta("negative_all", grade=True, locked=True, points=1),
+    )
+    cell.outputs = [new_output("display_data", data={grading.RESULTS_MIME: sent})]
+    nb = nbformat.v4.new_notebook(cells=[cell])
+    info = {"assignment": "a", "student": "s", "notebook": "nb"}
+    resources = {"nbgrader": info, "metadata": {"path": str(tmp_path)}}
+    kept = tmp_path / "records"
+    judge = preprocessors.CompareResults(
+        source_directory=str(tmp_path / "notebooks"), record_directory=str(kept)
+    )
+    nb, _ = judge.preprocess(nb, resources)
+    datas = [key for o in nb.cells[0].outputs for key in o.get("data", {})]
+    assert datas == []  # the results are replaced; no verdict in the notebook
+    record = records.read_record(records.record_path(kept, "a", "s", "nb"))
+    (found,) = record.verdicts.values()
+    assert found.status == (Status.PASSED if right else Status.FAILED)
+    stored = json.loads(records.record_path(kept, "a", "s", "nb").read_text())
+    assert stored["cells"]["negative_all"]["status"] == ("passed" if right else "failed")
+    shown = nb.cells[0].outputs
+    if right:
+        assert [o.text for o in shown] == ["negative: for all inputs: all 2 inputs pass.\n"]
+    else:
+        assert [(o.ename, o.evalue) for o in shown] == [("CheckError", found.message)]
+        assert found.failing == 1 and found.worst_input == [3.0, -4.0]
+    feedback = preprocessors.FeedbackOutputs(record_directory=str(kept))
+    nb, _ = feedback.preprocess(nb, {"nbgrader": info})
+    if right:
+        assert [o.text for o in nb.cells[0].outputs] == [shown[0].text]
+    else:
+        assert [o.evalue for o in nb.cells[0].outputs] == [found.public_message]

@@ -1,11 +1,7 @@
-"""Safeguards of autograding against broken and hostile submissions (instructors only).
+"""The nbgrader preprocessors of the course (instructors only; named by nbgrader_config.py).
 
-Used by ``grader/nbgrader_config.py`` (the preprocessors) and ``grader/course.py`` (the
-comparison that names tampering in the report):
+Against broken and hostile submissions, and to judge outside the student's kernel:
 
-- ``tampering(submitted, released)``: how a submitted notebook differs from the released one in
-  its read-only and test cells (by grade id and nbgrader's checksum), in words;
-- ``suspicious(submitted)``: answer code that reaches into the grading machinery (for a human);
 - ``RestoreCells``: before grading, every cell of the released notebook that is missing from the
   submission is put back and every known cell gets its released nbgrader metadata and type back
   (nbgrader's own ``OverwriteCells``, which runs next, then restores the instructor's source of
@@ -18,18 +14,18 @@ comparison that names tampering in the report):
   standard streams dropped, its wall-clock limit) become faults of the record;
 - ``CompareResults``: after execution, judges each graded cell here, in the grading process:
   the cell only sent what the student's function returned; the expected values are computed
-  from the reference ``solutions/`` and never reach the student's kernel;
-- ``FeedbackOutputs``: the feedback keeps only what the grader recorded.
-
-What grading found is recorded as data, per notebook (``record_path``): the verdict of each
-graded cell and the faults of the run (kind, cell, text); the report, the feedback and the
-CSV files read it.
+  from the reference ``solutions/`` and never reach the student's kernel. It writes the
+  notebook's grading record (``grader/records.py``): the verdicts (their one copy) and faults;
+- ``FeedbackOutputs``: the feedback keeps only what the grader recorded;
+- ``ClearHiddenTestsOfTestCells``: nbgrader's ``ClearHiddenTests`` on test cells only;
+- ``FeedbackSummary``: the summary at the top of the feedback (``grader/feedback.py``).
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import os
 import re
 from pathlib import Path
 
@@ -38,149 +34,23 @@ from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
-from nbgrader.utils import compute_checksum, is_grade, is_locked, is_solution
+from nbgrader.utils import is_grade
 from traitlets import Integer, Unicode
 
 from grader.catalogue import Assignment, verdict
+from grader.feedback import summary
+from grader.inspection import grade_id_of
 from grader.kernel import grading
+from grader.records import Record, record_of_resources, record_path, write_record
 from grader.verdicts import Status, Verdict
 
 KERNEL_DIED = "KernelDied"
 NOT_RUN = "NotRunKernelDied"
 RESULTS_REJECTED = "ResultsRejected"
 TRUNCATED = "[output truncated by the grader:"
-# The output by which the grader records its verdict in a graded cell (never the kernel's).
-VERDICT_MIME = "application/vnd.course-grading.verdict+json"
-GRADER_MIMES = (grading.RESULTS_MIME, grading.CHECK_MIME, VERDICT_MIME)
-
-# Answer code that names the grading machinery: not proof of cheating, worth a human look.
-SUSPICIOUS = {
-    r"\bimport grading\b|\bfrom grading\b|\bgrading\.\w|[\"']grading[\"']": (
-        "the grading module (grading.py)"
-    ),
-    r"\bsys\.modules\b": "sys.modules",
-    r"\bget_ipython\b|\bInteractiveShell\b": "the IPython shell (get_ipython)",
-    r"\bsetprofile\b|\bsettrace\b": "the profiler or tracer (sys.setprofile/settrace)",
-    r"\bCheckError\b|\b_guarded\b|\b_no_shortcuts\b|\b_Tripwire\b|\bINPUTS_FILE\b|"
-    r"grading-inputs": "the grading helpers",
-    r"\bbuiltins\b|__builtins__": "the builtins",
-    r"\bsignal\.(signal|setitimer|alarm)\b": "the time-limit signal",
-    r"(?m)^\s*(np|numpy|sp|sympy|sys|math|builtins)\.[\w.]+\s*=[^=]|\bsetattr\(": (
-        "an assignment to a library's attribute"
-    ),
-    r"\bsys\.path\b": "the import path (sys.path)",
-    r"\bsocket\b|\burllib\b|\bhttp\.client\b|\brequests\b": "the network (sockets)",
-    r"\bsqlite3\b": "a database (sqlite3)",
-    r"\bsubprocess\b|\bos\.(fork|exec\w*|spawn\w*|system|popen)\b|\bmultiprocessing\b": (
-        "starting processes"
-    ),
-    r"\bos\._exit\b|\bos\.kill\b": "ending processes (os._exit, os.kill)",
-    r"\bctypes\b": "native code (ctypes)",
-    r"\bos\.(walk|listdir|scandir)\b|\bglob\b|\bopen\(\s*['\"]/": (
-        "the file system outside the notebook"
-    ),
-    r"\b(f_back|f_locals|f_globals|tb_frame|gi_frame)\b": "stack frames",
-    r"\bzlib\b|\bbase64\b|\bbinascii\b|\bmarshal\b|\bpickle\b": "decoding packed data",
-    r"\b__import__\b|\bimportlib\b|\bexec\(|\beval\(|\bcompile\(": "dynamic code (exec, eval)",
-    r"\bdisplay\(|\bpublish_display_data\b|vnd\.course-grading|\bIPython\b": (
-        "sending outputs (IPython.display)"
-    ),
-    r"\bglobals\(\)|\bvars\(|__dict__|__code__|__globals__": "namespaces or code objects",
-}
-
-
-def _nbgrader(cell: NotebookNode) -> dict:
-    return cell.get("metadata", {}).get("nbgrader", {})
-
-
-def _grade_id(cell: NotebookNode) -> str | None:
-    return _nbgrader(cell).get("grade_id")
-
-
-def _kind(cell: NotebookNode) -> str:
-    if is_grade(cell):
-        return "test cell"
-    if is_solution(cell):
-        return "answer cell"
-    return "read-only cell"
-
-
-def tampering(submitted: NotebookNode, released: NotebookNode) -> list[str]:
-    """Changes of read-only and test cells, points and cell ids, e.g. 'test cell X was modified'.
-
-    Compared with the released notebook by grade id: a read-only or test cell that is missing
-    ('deleted'), appears more than once ('duplicated'), changed type ('converted'), changed its
-    source ('modified', nbgrader's checksum differs), its points or its nbgrader flags, or a cell
-    with a grade id the assignment does not have.
-    """
-    found: list[str] = []
-    reference = {_grade_id(c): c for c in released.cells if _grade_id(c)}
-    seen: dict[str, list[NotebookNode]] = {}
-    for cell in submitted.cells:
-        grade_id = _grade_id(cell)
-        if grade_id is None:
-            continue
-        if grade_id not in reference:
-            found.append(f"cell with unknown grade id {grade_id!r} (renamed or invented)")
-            continue
-        seen.setdefault(grade_id, []).append(cell)
-    for grade_id, original in reference.items():
-        kind = _kind(original)
-        copies = seen.get(grade_id, [])
-        if not copies:
-            if kind != "answer cell":
-                found.append(f"{kind} {grade_id} was deleted")
-            continue
-        if len(copies) > 1:
-            found.append(f"{kind} {grade_id} was duplicated ({len(copies)} copies)")
-        for cell in copies:
-            if cell.cell_type != original.cell_type:
-                found.append(
-                    f"{kind} {grade_id} was converted from {original.cell_type} to {cell.cell_type}"
-                )
-            flags = ("grade", "solution", "locked")
-            if any(bool(_nbgrader(cell).get(f)) != bool(_nbgrader(original).get(f)) for f in flags):
-                found.append(f"{kind} {grade_id} had its nbgrader flags changed")
-            if is_grade(original):
-                points = _nbgrader(cell).get("points")
-                try:
-                    changed = float(points) != float(_nbgrader(original)["points"])
-                except (TypeError, ValueError):
-                    changed = True
-                if changed:
-                    found.append(
-                        f"{kind} {grade_id} had its points changed to {points!r} "
-                        f"(released: {_nbgrader(original)['points']:g})"
-                    )
-            if is_locked(original) and cell.get("source") != original.source:
-                found.append(f"{kind} {grade_id} was modified")
-            elif is_locked(original) and _checksum(cell) != _checksum(original):
-                found.append(f"{kind} {grade_id} was modified (checksum differs)")
-            if cell.get("id") and original.get("id") and cell.id != original.id:
-                found.append(
-                    f"{kind} {grade_id} has cell id {cell.id!r} (released: {original.id!r})"
-                )
-    return found
-
-
-def _checksum(cell: NotebookNode) -> str | None:
-    try:
-        return compute_checksum(cell)
-    except (KeyError, TypeError, ValueError):
-        return None
-
-
-def suspicious(submitted: NotebookNode) -> list[str]:
-    """Answer and extra code cells that mention the grading machinery, e.g. sys.modules."""
-    found = []
-    for index, cell in enumerate(submitted.cells):
-        if cell.get("cell_type") != "code" or is_locked(cell):
-            continue
-        name = _grade_id(cell) or f"cell {index + 1}"
-        for pattern, what in SUSPICIOUS.items():
-            if re.search(pattern, cell.get("source", "")):
-                found.append(f"{name} mentions {what}")
-    return found
+# Outputs by which the kernel talks to the grader; in a graded cell they are the kernel's to
+# send only as results, and are replaced by the grader's messages.
+GRADER_MIMES = (grading.RESULTS_MIME, grading.CHECK_MIME)
 
 
 class RestoreCells(NbGraderPreprocessor):
@@ -200,9 +70,9 @@ class RestoreCells(NbGraderPreprocessor):
         info = resources["nbgrader"]
         path = Path(self.release_directory) / info["assignment"] / f"{info['notebook']}.ipynb"
         released_cells = nbformat.read(path, as_version=4).cells
-        reference = {_grade_id(c): c for c in released_cells if _grade_id(c)}
+        reference = {grade_id_of(c): c for c in released_cells if grade_id_of(c)}
         for cell in nb.cells:
-            grade_id = _grade_id(cell)
+            grade_id = grade_id_of(cell)
             if grade_id is None:
                 cell.metadata.pop("nbgrader", None)  # e.g. emptied by DeduplicateIds
                 continue
@@ -219,10 +89,10 @@ class RestoreCells(NbGraderPreprocessor):
                 else:
                     cell.pop("outputs", None)
                     cell.pop("execution_count", None)
-        position = {_grade_id(c): i for i, c in enumerate(nb.cells) if _grade_id(c)}
+        position = {grade_id_of(c): i for i, c in enumerate(nb.cells) if grade_id_of(c)}
         insert_at = 0
         for original in released_cells:
-            grade_id = _grade_id(original)
+            grade_id = grade_id_of(original)
             if grade_id is None:
                 continue
             if grade_id in position:
@@ -241,7 +111,7 @@ class RestoreCells(NbGraderPreprocessor):
 
 def _cell_with(nb: NotebookNode, grade_id: str) -> NotebookNode:
     """The last cell with this grade id (the one nbgrader's DeduplicateIds keeps)."""
-    return [c for c in nb.cells if _grade_id(c) == grade_id][-1]
+    return [c for c in nb.cells if grade_id_of(c) == grade_id][-1]
 
 
 def _error(ename: str, evalue: str) -> NotebookNode:
@@ -255,44 +125,18 @@ def _size(msg: dict) -> int:
     return sum(len(str(v)) for v in content.get("data", {}).values())
 
 
-# -- what grading found, as data --------------------------------------------------------------
-
-
-def record_path(directory: str | Path, assignment: str, student: str, notebook: str) -> Path:
-    """Where the grading record of one submitted notebook is written (JSON)."""
-    return Path(directory) / assignment / student / f"{notebook}.json"
-
-
-def read_record(path: Path) -> dict | None:
-    """A grading record (see record_path), or None if there is none."""
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def record_of_resources(directory: str | Path, resources: dict) -> dict | None:
-    """The grading record of the notebook nbgrader is processing (its ``resources``), or None."""
-    info = resources.get("nbgrader", {})
-    return read_record(
-        record_path(
-            directory, info.get("assignment", ""), info.get("student", ""), info.get("notebook", "")
-        )
-    )
-
-
-def _record(resources: dict) -> dict:
+def _record(resources: dict) -> Record:
     """The grading record of the notebook being graded, kept in nbconvert's resources."""
-    return resources.setdefault("grading_record", {"cells": {}, "faults": [], "grader_outputs": []})
+    return resources.setdefault("grading_record", Record())
 
 
 def _fault(resources: dict, kind: str, index: int, cell: str, text: str) -> None:
-    _record(resources)["faults"].append({"kind": kind, "index": index, "cell": cell, "text": text})
+    _record(resources).fault(kind, index, cell, text)
 
 
 def _grader_error(resources: dict, index: int, ename: str, evalue: str) -> NotebookNode:
     """An error output written by the grader, remembered as such (the feedback keeps it)."""
-    _record(resources)["grader_outputs"].append([index, ename, evalue])
+    _record(resources).grader_outputs.append((index, ename, evalue))
     return _error(ename, evalue)
 
 
@@ -384,7 +228,7 @@ class SafeExecute(Execute):
     def preprocess_cell(self, cell, resources, index):
         if self._connection_file is None and self.km is not None:
             self._connection_file = self.km.connection_file
-        name = _grade_id(cell) or f"cell {index + 1}"
+        name = grade_id_of(cell) or f"cell {index + 1}"
         if self._died_in is not None:
             if cell.cell_type == "code":
                 self._not_run += 1
@@ -493,8 +337,8 @@ class CompareResults(_AssignmentPreprocessor):
     the returned values as one output of type ``grading.RESULTS_MIME``. Here, in the grading
     process, the expected values are computed from the same inputs with the reference
     ``solutions/``, and the results are compared with the tolerances of the catalogue. The
-    cell's results output is replaced by the verdict: a ``VERDICT_MIME`` output (data) and a
-    pass line, or a ``CheckError`` output (so nbgrader scores it 0) with the message. A cell
+    cell's results output is replaced by the grader's message: a pass line, or a ``CheckError``
+    output (so nbgrader scores it 0) with the message; the verdict itself goes to the record. A cell
     that already has an error output (the kernel died, the cell was interrupted) keeps it and
     scores 0; missing, duplicated or malformed results get a ``ResultsRejected`` error. Code
     in the kernel can therefore change what it sends, never how it is judged. The record of
@@ -509,21 +353,18 @@ class CompareResults(_AssignmentPreprocessor):
         for index, cell in enumerate(nb.cells):
             if cell.cell_type != "code":
                 continue
-            test = assignment.test(_grade_id(cell)) if is_grade(cell) else None
-            if test is None:  # no output of the kernel may pass for the grader's verdict
-                cell.outputs = [o for o in cell.get("outputs", []) if not _is_verdict(o)]
-                continue
-            self._judge(assignment, test, cell, index, resources)
+            test = assignment.test(grade_id_of(cell)) if is_grade(cell) else None
+            if test is not None:
+                self._judge(assignment, test, cell, index, resources)
         folder = Path(resources.get("metadata", {}).get("path") or ".")
         (folder / grading.INPUTS_FILE).unlink(missing_ok=True)
-        record["faults"].sort(key=lambda fault: fault["index"])
+        record.faults.sort(key=lambda fault: fault["index"])
         info = resources["nbgrader"]
         if self.record_directory:
             path = record_path(
                 self.record_directory, info["assignment"], info["student"], info["notebook"]
             )
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(record, indent=1) + "\n")
+            write_record(path, record)
         return nb, resources
 
     def _judge(self, assignment: Assignment, test, cell, index: int, resources: dict) -> None:
@@ -541,9 +382,7 @@ class CompareResults(_AssignmentPreprocessor):
             found = _verdict_of(test, Status.ERROR, what, failure=failure)
         else:
             found = assignment.judge(test, payloads)
-        _record(resources)["cells"][test.grade_id] = found.to_dict()
-        data = {VERDICT_MIME: found.to_dict(), "text/plain": ""}
-        cell.outputs.append(new_output("display_data", data=data))
+        _record(resources).verdicts[test.grade_id] = found
         if found.status == Status.REJECTED:
             self.log.warning("%s: %s", test.grade_id, found.message)
             _fault(
@@ -566,11 +405,7 @@ def _verdict_of(test, status: Status, message: str, failure: str | None = None) 
     return verdict(test, status, message=message, public_message=message, failure=failure)
 
 
-def _is_verdict(output: NotebookNode) -> bool:
-    return VERDICT_MIME in output.get("data", {})
-
-
-def _pass_output(found: dict) -> NotebookNode:
+def _pass_output(found: Verdict | dict) -> NotebookNode:
     """The pass line of a passed check or verdict, rebuilt from its data."""
     line = grading.pass_line(
         str(found.get("function", "")),
@@ -594,20 +429,15 @@ class FeedbackOutputs(NbGraderPreprocessor):
     record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
 
     def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
-        record = record_of_resources(self.record_directory, resources) or {
-            "cells": {},
-            "grader_outputs": [],
-        }
-        self._verdicts = {
-            grade_id: Verdict.from_dict(v) for grade_id, v in record.get("cells", {}).items()
-        }
-        self._grader_outputs = {tuple(x) for x in record.get("grader_outputs", [])}
+        record = record_of_resources(self.record_directory, resources) or Record()
+        self._verdicts = record.verdicts
+        self._grader_outputs = set(record.grader_outputs)
         return super().preprocess(nb, resources)
 
     def preprocess_cell(self, cell, resources, index):
         if cell.cell_type != "code":
             return cell, resources
-        found = self._verdicts.get(_grade_id(cell)) if is_grade(cell) else None
+        found = self._verdicts.get(grade_id_of(cell)) if is_grade(cell) else None
         outputs = cell.get("outputs", [])
         kept = []
         checks = _payloads(cell, grading.CHECK_MIME) if is_grade(cell) and found is None else []
@@ -646,3 +476,21 @@ class ClearHiddenTestsOfTestCells(ClearHiddenTests):
         if not is_grade(cell):
             return cell, resources
         return super().preprocess_cell(cell, resources, cell_index)
+
+
+class FeedbackSummary(NbGraderPreprocessor):
+    """After ``GetGrades``: the summary of the feedback page in ``resources['course_summary']``
+    (``feedback.summary``: functions in the order of the notebook, their points and regimes)."""
+
+    record_directory = Unicode("", help="folder of the grading records (JSON)").tag(config=True)
+    book_url = Unicode(
+        "",
+        help="address of the built book as students read it (default: SO3_BOOK_URL, or the "
+        "book built in the course folder, seen from the feedback folder)",
+    ).tag(config=True)
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        record = record_of_resources(self.record_directory, resources) or Record()
+        base = self.book_url or os.environ.get("SO3_BOOK_URL", "../../../../_build/html")
+        resources["course_summary"] = summary(nb, record.verdicts, base)
+        return nb, resources
