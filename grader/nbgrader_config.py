@@ -10,6 +10,15 @@ course root is the repository root, so paths below are relative to it. Environme
   kernel named in the source notebook, ``python3``). A sandboxed kernel is plugged in here, or by
   setting ``Execute.kernel_manager_class`` / ``KernelManager`` options below.
 - ``SO3_CELL_TIMEOUT``: seconds (on the clock) one cell may run while grading (default 60).
+- ``SO3_OUTPUT_TIMEOUT``: seconds (on the clock) the grader waits, after a cell's reply, for
+  the last outputs of the cell (default 30); a kernel that sends none in that time (one that
+  caught the interrupt of a cell time-out) is unresponsive and the later cells score 0.
+- ``SO3_CALL_TIME_LIMIT``: seconds of CPU time one call of a student function may take in the
+  test cells (default 2; waiting included, ten times as long on the clock): the kernel reads
+  it (``CALL_TIME_LIMIT`` of ``grader/kernel/grading.py``), the sandbox passes it on.
+- The sandbox's own limits (the kernel's CPU time, memory, processes, scratch, wall clock:
+  ``GRADER_SANDBOX_CPU_SECONDS``, ``GRADER_SANDBOX_WALL_SECONDS``...) are read by
+  ``sandbox/launch.py``, whose docstring lists them with their defaults.
 - ``SO3_SANDBOX``: every submission runs in the sandboxed kernel of ``sandbox/`` unless this is
   ``0`` (for debugging only: then student code runs with the grader's rights).
 - ``SO3_MAX_OUTPUT``: characters of output kept per cell while grading (default 100000).
@@ -92,12 +101,31 @@ c.CourseDirectory.ignore = [
 # "too much computation" is CPU time, the same on a busy machine as on an idle one: each call
 # of a student function inside the test cells (CALL_TIME_LIMIT of the grading helpers) and the
 # kernel as a whole (the sandbox's RLIMIT_CPU).
-c.Execute.timeout = int(os.environ.get("SO3_CELL_TIMEOUT", "60"))
+# Each limit is a setting (the module's docstring): the tests set them small, so that a hostile
+# submission costs them seconds, not minutes.
+
+
+def _seconds(name: str, default: str) -> int:
+    """A positive whole number of seconds from the environment variable ``name``."""
+    raw = os.environ.get(name) or default
+    if not raw.strip().isdigit() or int(raw) <= 0:
+        raise ValueError(f"{name} must be a positive whole number of seconds, got {raw!r}")
+    return int(raw)
+
+
+c.Execute.timeout = _seconds("SO3_CELL_TIMEOUT", "60")
 c.Execute.interrupt_on_timeout = True
 c.Execute.startup_timeout = 120
 # After a cell's reply, how long its last outputs may take to arrive (nbclient's default, 4 s,
 # is short enough for a busy machine to miss; nbgrader then treats the kernel as unresponsive).
-c.Execute.iopub_timeout = 30
+c.Execute.iopub_timeout = _seconds("SO3_OUTPUT_TIMEOUT", "30")
+# The CPU time per call of a student function is read in the kernel (grader/kernel/grading.py,
+# from the environment the kernel inherits; the sandbox passes it on): checked here, so that a
+# wrong value stops the command before any kernel starts.
+if os.environ.get("SO3_CALL_TIME_LIMIT"):
+    from grader.kernel.grading import CALL_TIME_DEFAULT, CALL_TIME_SETTING, seconds_from_env
+
+    seconds_from_env(CALL_TIME_SETTING, CALL_TIME_DEFAULT)
 if os.environ.get("SO3_KERNEL_NAME"):
     c.Execute.kernel_name = os.environ["SO3_KERNEL_NAME"]
 
