@@ -1,6 +1,9 @@
 """Checks of the HTML book.
 
-Static checks read the sources (`_config.yml`, `_toc.yml`, `book/*.md`). The browser test
+The pages and derivation notebooks are those of `_toc.yml` (read by tests/book_toc.py): no test
+lists them, and a page of `book/` or a notebook of `notebooks/derivations/` missing from
+`_toc.yml` (or an entry without its file) fails a test. Static checks read the sources
+(`_config.yml`, `_toc.yml`, the pages). The browser test
 serves the built book (`_build/html`, made by `make book`; another build with
 ``SO3_BOOK_HTML=<folder>/_build/html``) on 127.0.0.1, opens every page in headless Chromium and
 checks what a reader would see: typeset math, loaded images, working internal links, no console
@@ -20,6 +23,7 @@ import sys
 import tempfile
 import threading
 import time
+import tomllib
 from html.parser import HTMLParser
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -30,6 +34,9 @@ import nbformat
 import pytest
 import yaml
 from playwright.sync_api import sync_playwright
+from sphinx.util.matching import Matcher
+
+from tests.book_toc import DERIVATION_FOLDER, PAGE_FOLDER, read_toc, toc_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 HTML = Path(os.environ.get("SO3_BOOK_HTML") or ROOT / "_build" / "html").resolve()
@@ -48,72 +55,104 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-PAGES = [
-    "intro",
-    "matrix-exponential",
-    "lie-groups",
-    "imu-example",
-    "representations",
-    "so3",
-    "rodrigues",
-    "logarithm",
-    "se3",
-    "se3-exponential",
-    "so3-jacobians",
-    "se3-logarithm",
-    "se2",
-    "summary",
-    "exercises",
-    "lecture-notes",
-    "references",
-    "instructor-guide",
-    "deployment",
-]
-DERIVATIONS = [
-    "01-hat-map-and-lemma",
-    "02-w-power-pattern",
-    "03-rodrigues-from-series",
-    "04-exp-is-a-rotation",
-    "05-logarithm",
-    "06-small-angle-series",
-    "07-twist-exponential",
-    "08-se3-logarithm",
-    "09-jacobians-adjoint",
-    "10-se2",
-]
 FORBIDDEN_MARKERS = ["BEGIN SOLUTION", "BEGIN HIDDEN TESTS"]
 MIN_SOLUTION_LINE = 25  # non-space characters for a solution line to count as nontrivial
+
+# The pages and derivation notebooks are those of _toc.yml (tests/book_toc.py); every test
+# below that is about pages takes each of them. What is said here of particular pages is
+# optional data: a page without an entry is still tested by every other test.
+TOC = read_toc(ROOT)
+PAGES = TOC.pages  # book/<page>.md
+DERIVATIONS = TOC.derivations  # notebooks/derivations/<name>.md
+# The kinds of sphinx-proof blocks a page must use for its structured results.
+PROOFS = {
+    "so3": ["lemma", "proof"],
+    "rodrigues": ["theorem", "proof"],
+    "logarithm": ["proposition", "proof"],
+    "se3": ["definition", "lemma", "proof"],
+    "se3-exponential": ["theorem", "proof"],
+    "so3-jacobians": ["definition", "theorem", "proof"],
+    "se3-logarithm": ["proposition", "proof"],
+    "se2": ["proposition", "proof"],
+}
 
 
 # --------------------------------------------------------------------------- static checks
 
 
-def toc_files() -> list[str]:
-    toc = yaml.safe_load((ROOT / "_toc.yml").read_text())
-    files = [toc["root"]]
-
-    def walk(entries: list[dict]) -> None:
-        for entry in entries:
-            if "file" in entry:
-                files.append(entry["file"])
-            walk(entry.get("sections", []))
-            walk(entry.get("chapters", []))
-
-    for part in toc.get("parts", []):
-        walk(part["chapters"])
-    return files
+def assignments() -> dict[str, str]:
+    """{folder name: notebook name} of the assignments: the folders ``notebooks/<a>/`` with a
+    ``catalogue.toml`` (whose ``notebook`` names the exercise notebook)."""
+    found = {}
+    for catalogue in sorted((ROOT / "notebooks").glob("*/catalogue.toml")):
+        found[catalogue.parent.name] = tomllib.loads(catalogue.read_text())["notebook"]
+    return found
 
 
-def test_toc_lists_every_page_and_derivation_notebook() -> None:
-    toc = yaml.safe_load((ROOT / "_toc.yml").read_text())
-    assert toc["format"] == "jb-book" and toc["root"] == "book/intro"
-    files = toc_files()
-    for page in PAGES:
-        assert f"book/{page}" in files, f"book/{page} is missing from _toc.yml"
-    for name in DERIVATIONS:
-        assert f"notebooks/derivations/{name}" in files, f"{name} is missing from _toc.yml"
-    exercises = ("so3-exp-log", "se3-exp-log")
-    assert not [f for f in files if any(e in f for e in exercises)], "an exercise is in the toc"
+def reference_functions() -> list[str]:
+    """The public functions of the reference module (``solutions/*.py``): what the exercises
+    ask for, and what no page may implement."""
+    names = set()
+    for path in sorted((ROOT / "solutions").glob("*.py")):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.FunctionDef) and not node.name.startswith("_"):
+                names.add(node.name)
+    return sorted(names)
+
+
+def page_source(page: str) -> str:
+    path = BOOK / f"{page}.md"
+    assert path.is_file(), f"_toc.yml lists {PAGE_FOLDER}/{page}, but there is no {page}.md"
+    return path.read_text()
+
+
+def test_toc_lists_every_page_and_derivation_notebook_and_nothing_else() -> None:
+    """Every entry of _toc.yml has its file in book/ or notebooks/derivations/, and every page
+    or derivation notebook there is in _toc.yml (the build would leave it out silently)."""
+    assert TOC.root_page.startswith(f"{PAGE_FOLDER}/"), TOC.root_page
+    assert len(PAGES) >= 10 and len(DERIVATIONS) >= 5, TOC.docnames  # the parser found them
+    problems = toc_problems(ROOT)
+    assert not problems, "\n".join(problems)
+    exercises = [*assignments(), *assignments().values()]
+    assert len(exercises) >= 4, exercises
+    leaked = [d for d in TOC.docnames if any(e in d for e in exercises)]
+    assert not leaked, f"an exercise is in _toc.yml: {leaked}"
+
+
+def test_a_toc_entry_without_its_file_and_a_page_without_an_entry_are_reported(
+    tmp_path: Path,
+) -> None:
+    """toc_problems (the test above) names both kinds of disagreement, and nothing else."""
+    for folder in (PAGE_FOLDER, DERIVATION_FOLDER):
+        (tmp_path / folder).mkdir(parents=True)
+    for name in ("intro", "listed", "unlisted", "README"):
+        (tmp_path / PAGE_FOLDER / f"{name}.md").write_text(f"# {name}\n")
+    (tmp_path / DERIVATION_FOLDER / "01-proof.md").write_text("# 01\n")
+    (tmp_path / DERIVATION_FOLDER / "02-lost.md").write_text("# 02\n")
+    (tmp_path / "_toc.yml").write_text(
+        "format: jb-book\nroot: book/intro\nchapters:\n"
+        "  - file: book/listed\n    sections:\n"
+        "      - file: notebooks/derivations/01-proof\n"
+        "      - file: notebooks/derivations/03-missing\n"
+        "  - file: book/missing\n"
+        "  - file: notebooks/elsewhere\n"
+    )
+    toc = read_toc(tmp_path)
+    assert toc.pages == ["intro", "listed", "missing"]
+    assert toc.derivations == ["01-proof", "03-missing"]
+    assert sorted(toc_problems(tmp_path)) == sorted(
+        [
+            "_toc.yml lists notebooks/derivations/03-missing, but there is no "
+            "notebooks/derivations/03-missing.md",
+            "_toc.yml lists book/missing, but there is no book/missing.md",
+            "_toc.yml lists notebooks/elsewhere, which is neither a page (book/<name>) nor a "
+            "derivation notebook (notebooks/derivations/<name>)",
+            "book/unlisted.md is not in _toc.yml: add a line `- file: book/unlisted` "
+            "(the book leaves out files it does not list)",
+            "notebooks/derivations/02-lost.md is not in _toc.yml: add a line "
+            "`- file: notebooks/derivations/02-lost` (the book leaves out files it does not list)",
+        ]
+    )
 
 
 def test_config_is_strict_cached_and_offline() -> None:
@@ -123,16 +162,19 @@ def test_config_is_strict_cached_and_offline() -> None:
     assert config["execute"]["allow_errors"] is False
     assert config["execute"]["timeout"] > 0
     excluded = config["exclude_patterns"]
-    for folder in [
-        "grader",
-        "solutions",
-        "notebooks/so3-exp-log",
-        "notebooks/se3-exp-log",
-        ".venv",
-        "tests",
-        "bench",
-    ]:
+    for folder in ["grader", "solutions", ".venv", "tests", "bench"]:
         assert folder in excluded, f"{folder} is not excluded from the book"
+    # every file of every assignment, as Sphinx matches exclude_patterns
+    matcher = Matcher(excluded)
+    assert len(assignments()) >= 2, assignments()
+    for name in assignments():
+        folder = ROOT / "notebooks" / name
+        files = [p.relative_to(ROOT).as_posix() for p in folder.rglob("*") if p.is_file()]
+        kept = [f for f in files if not matcher(f)]
+        assert files and not kept, (
+            f"notebooks/{name} is not excluded from the book: add notebooks/{name} and "
+            f"notebooks/{name}/** to exclude_patterns in _config.yml ({kept[:3]} would be read)"
+        )
     assert "sphinx-mathjax-offline" in config["sphinx"]["extra_extensions"]
     assert "sphinx_proof" in config["sphinx"]["extra_extensions"]
     assert config["repository"]["url"].startswith("https://")
@@ -146,16 +188,16 @@ def test_the_title_names_what_the_book_teaches() -> None:
     title = yaml.safe_load((ROOT / "_config.yml").read_text())["title"]
     assert "rigid-body motion" in title, title
 
-    def first_heading(path: Path) -> str:
-        return next(line[2:].strip() for line in path.read_text().splitlines() if line[:2] == "# ")
+    def first_heading(text: str) -> str:
+        return next(line[2:].strip() for line in text.splitlines() if line[:2] == "# ")
 
-    assert first_heading(BOOK / "intro.md") == title
-    assert first_heading(ROOT / "README.md") == title
+    assert first_heading((ROOT / f"{TOC.root_page}.md").read_text()) == title
+    assert first_heading((ROOT / "README.md").read_text()) == title
 
 
 @pytest.mark.parametrize("page", PAGES)
 def test_page_source_is_a_mystnb_notebook_without_graded_code(page: str) -> None:
-    text = (BOOK / f"{page}.md").read_text()
+    text = page_source(page)
     front = yaml.safe_load(text.split("---\n")[1])
     assert front["file_format"] == "mystnb", f"{page}.md is not a MyST-NB notebook"
     assert front["kernelspec"]["name"] == "python3"
@@ -172,29 +214,19 @@ def test_page_source_is_a_mystnb_notebook_without_graded_code(page: str) -> None
         if not one_line:
             in_math = not in_math
     assert not in_math, f"{page}.md: unclosed $$ block"
-    graded = ["hat", "vee", "exp_so3", "log_so3", "exp_so3_axis_angle", "log_so3_axis_angle"]
-    graded += [f"{op}_{group}" for op in ("hat", "vee", "exp", "log") for group in ("se3", "se2")]
+    graded = reference_functions()
+    for name in ["hat", "vee", "exp_so3", "log_so3", "exp_se3", "log_se3", "exp_se2", "log_se2"]:
+        assert name in graded, f"{name} is not a function of solutions/"
     for name in graded:
         assert not re.search(rf"def\s+{name}\s*\(", text), f"{page}.md defines {name}"
     assert "import solutions" not in text and "from solutions" not in text
 
 
 def test_structured_results_use_sphinx_proof() -> None:
-    so3 = (BOOK / "so3.md").read_text()
-    rodrigues = (BOOK / "rodrigues.md").read_text()
-    logarithm = (BOOK / "logarithm.md").read_text()
-    assert "```{prf:lemma}" in so3 and "```{prf:proof}" in so3
-    assert "```{prf:theorem}" in rodrigues and "```{prf:proof}" in rodrigues
-    assert "```{prf:proposition}" in logarithm and "```{prf:proof}" in logarithm
-    expected = {
-        "se3": ["definition", "lemma", "proof"],
-        "se3-exponential": ["theorem", "proof"],
-        "so3-jacobians": ["definition", "theorem", "proof"],
-        "se3-logarithm": ["proposition", "proof"],
-        "se2": ["proposition", "proof"],
-    }
-    for page, kinds in expected.items():
-        text = (BOOK / f"{page}.md").read_text()
+    unknown = sorted(set(PROOFS) - set(PAGES))
+    assert not unknown, f"PROOFS names pages that are not in _toc.yml: {unknown}"
+    for page, kinds in PROOFS.items():
+        text = page_source(page)
         for kind in kinds:
             assert "```{prf:" + kind in text, f"{page}.md has no prf:{kind}"
 
@@ -250,8 +282,7 @@ class QuietHandler(SimpleHTTPRequestHandler):
 
 @pytest.fixture(scope="module")
 def server() -> str:
-    if not (HTML / "index.html").is_file():
-        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
+    require_build()
     handler = functools.partial(QuietHandler, directory=str(HTML))
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=httpd.serve_forever, daemon=True)
@@ -268,16 +299,21 @@ def built_pages() -> list[Path]:
     )
 
 
-def test_build_contains_every_page_and_no_exercise() -> None:
+def require_build() -> None:
     if not (HTML / "index.html").is_file():
         pytest.fail("_build/html does not exist: run make book (make test builds it first)")
-    for page in PAGES:
-        assert (HTML / "book" / f"{page}.html").is_file(), f"{page}.html was not built"
-    for name in DERIVATIONS:
-        assert (ROOT / "notebooks" / "derivations" / f"{name}.md").is_file(), name
-        built = HTML / "notebooks" / "derivations" / f"{name}.html"
-        assert built.is_file(), f"derivation notebook {name} is not in the book"
-    names = ("so3_exp_log", "so3-exp-log", "se3_exp_log", "se3-exp-log")
+
+
+@pytest.mark.parametrize("docname", TOC.docnames)
+def test_every_toc_entry_was_built(docname: str) -> None:
+    require_build()
+    assert (HTML / f"{docname}.html").is_file(), f"{docname}.html was not built: rebuild the book"
+
+
+def test_build_contains_no_exercise_and_serves_mathjax() -> None:
+    require_build()
+    names = [*assignments(), *assignments().values()]
+    assert len(names) >= 4, names
     leaked = [p for p in HTML.rglob("*") if any(name in p.name for name in names)]
     assert not leaked, f"an exercise is in the built book: {leaked}"
     assert (HTML / "_static" / "mathjax" / "tex-chtml.js").is_file()
@@ -292,10 +328,9 @@ def test_derivation_notebook_ran_clean_in_the_build(name: str) -> None:
 
     The build is the one execution of the true notebooks per run (make test builds the book
     first); the build itself fails on an error (execute.allow_errors is false)."""
-    if not (HTML / "index.html").is_file():
-        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
-    source = jupytext.read(ROOT / "notebooks" / "derivations" / f"{name}.md", fmt="md:myst")
-    executed_path = HTML.parent / "jupyter_execute" / "notebooks" / "derivations"
+    require_build()
+    source = jupytext.read(ROOT / DERIVATION_FOLDER / f"{name}.md", fmt="md:myst")
+    executed_path = HTML.parent / "jupyter_execute" / DERIVATION_FOLDER
     executed = nbformat.read(executed_path / f"{name}.ipynb", as_version=4)
     code = [c for c in executed.cells if c.cell_type == "code"]
     assert [c.source for c in code] == [c.source for c in source.cells if c.cell_type == "code"], (
@@ -304,17 +339,16 @@ def test_derivation_notebook_ran_clean_in_the_build(name: str) -> None:
     assert code and all(c.execution_count is not None for c in code), "a cell did not run"
     errors = [o for c in code for o in c.outputs if o.output_type == "error"]
     assert errors == [], f"{name} failed in the build"
-    download = HTML / "_sources" / "notebooks" / "derivations" / f"{name}.ipynb"
+    download = HTML / "_sources" / DERIVATION_FOLDER / f"{name}.ipynb"
     assert download.is_file(), f"no .ipynb download of {name}"
     offered = nbformat.read(download, as_version=4)
     assert [c.source for c in offered.cells if c.cell_type == "code"] == [c.source for c in code]
-    page = (HTML / "notebooks" / "derivations" / f"{name}.html").read_text()
-    assert f"_sources/notebooks/derivations/{name}.ipynb" in page, "the page offers no .ipynb"
+    page = (HTML / DERIVATION_FOLDER / f"{name}.html").read_text()
+    assert f"_sources/{DERIVATION_FOLDER}/{name}.ipynb" in page, "the page offers no .ipynb"
 
 
 def test_every_built_file_is_free_of_solutions() -> None:
-    if not (HTML / "index.html").is_file():
-        pytest.fail("_build/html does not exist: run make book (make test builds it first)")
+    require_build()
     lines = [squash(line) for line in solution_lines()]
     for path in HTML.rglob("*"):
         if path.suffix not in {".html", ".md", ".ipynb", ".txt", ".js", ".py"}:
@@ -459,7 +493,9 @@ class QuietNetwork:
 def test_book_in_headless_chromium(server: str) -> None:
     assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
     pages = built_pages()
-    assert len(pages) >= len(PAGES)
+    opened = {path.relative_to(HTML).with_suffix("").as_posix() for path in pages}
+    unbuilt = [docname for docname in TOC.docnames if docname not in opened]
+    assert not unbuilt, f"pages of _toc.yml missing from the build: {unbuilt}"
     solution = [squash(line) for line in solution_lines()]
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     requests: list[str] = []
@@ -501,7 +537,7 @@ def test_book_in_headless_chromium(server: str) -> None:
                 if not network.wait(page):
                     problems.append(f"{rel}: requests still open: {network.open()}")
                 if rel == "index.html":  # a redirect to the root page
-                    page.wait_for_url(re.compile(r".*/book/intro\.html$"))
+                    page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
                     continue
                 math = page.evaluate(MATH_CHECK_JS)
                 has_math = math["math"] > 0

@@ -1,9 +1,11 @@
 """The symbolic derivation notebooks in notebooks/derivations/ (MyST Markdown notebooks).
 
-Each notebook is executed top to bottom in a fresh ``python3`` kernel (cwd = the notebook
-folder); every claim in it ends in an ``assert``, so a false claim is a failed cell. The
-mutation tests show that this is so: they change one asserted claim into a false one and
-check that execution then stops with an ``AssertionError`` in exactly that cell.
+The notebooks are the derivation entries of ``_toc.yml`` (tests/book_toc.py); each is checked
+for its form. Each notebook is executed top to bottom in a fresh ``python3`` kernel (cwd = the
+notebook folder); every claim in it ends in an ``assert``, so a false claim is a failed cell.
+The mutation tests show that this is so: for each notebook with an entry in ``MUTATIONS``, they
+change one asserted claim into a false one and check that execution then stops with an
+``AssertionError`` in exactly that cell.
 """
 
 from __future__ import annotations
@@ -18,24 +20,19 @@ import pytest
 from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 
+from tests.book_toc import DERIVATION_FOLDER, read_toc, source_files
+
 ROOT = Path(__file__).resolve().parents[1]
-NOTEBOOK_DIR = ROOT / "notebooks" / "derivations"
-NOTEBOOKS = [
-    "01-hat-map-and-lemma.md",
-    "02-w-power-pattern.md",
-    "03-rodrigues-from-series.md",
-    "04-exp-is-a-rotation.md",
-    "05-logarithm.md",
-    "06-small-angle-series.md",
-    "07-twist-exponential.md",
-    "08-se3-logarithm.md",
-    "09-jacobians-adjoint.md",
-    "10-se2.md",
-]
+NOTEBOOK_DIR = ROOT / DERIVATION_FOLDER
+# The notebooks are those of _toc.yml (tests/book_toc.py), in its order: every test below takes
+# each of them, and a notebook file missing from _toc.yml fails the first test.
+NOTEBOOKS = [f"{name}.md" for name in read_toc(ROOT).derivations]
 CELL_TIMEOUT = 60  # seconds, per cell
 NOTEBOOK_TIMEOUT = 120  # seconds, per notebook (pytest-timeout), wide for a loaded machine
 
-# One false claim per notebook: (cell tag, text in that cell, replacement, what it claims).
+# A false claim of a notebook: (cell tag, text in that cell, replacement, what it claims). This
+# is data of the notebook, optional: a notebook without one is still checked by the other tests
+# (and by tests/test_book.py, which checks its execution by the book build).
 MUTATIONS = {
     "01-hat-map-and-lemma.md": (
         "lemma-square",
@@ -102,7 +99,9 @@ MUTATIONS = {
 
 def read_notebook(name: str) -> nbformat.NotebookNode:
     """The committed MyST notebook ``name`` as a notebook, validated against the nbformat schema."""
-    nb = jupytext.read(NOTEBOOK_DIR / name, fmt="md:myst")
+    path = NOTEBOOK_DIR / name
+    assert path.is_file(), f"_toc.yml lists {DERIVATION_FOLDER}/{path.stem}, but there is no {name}"
+    nb = jupytext.read(path, fmt="md:myst")
     nbformat.validate(nb)
     return nb
 
@@ -133,10 +132,17 @@ def cell_by_tag(nb: nbformat.NotebookNode, tag: str) -> nbformat.NotebookNode:
     return cells[0]
 
 
-def test_folder_holds_exactly_the_listed_notebooks() -> None:
-    assert sorted(p.name for p in NOTEBOOK_DIR.glob("*.md") if p.name != "README.md") == NOTEBOOKS
+def test_folder_holds_exactly_the_notebooks_of_the_toc() -> None:
+    assert len(NOTEBOOKS) >= 5, NOTEBOOKS  # _toc.yml was read
+    in_folder = [f"{name}.md" for name in source_files(ROOT, DERIVATION_FOLDER)]
+    unlisted = sorted(set(in_folder) - set(NOTEBOOKS))
+    assert not unlisted, f"not in _toc.yml (the book leaves them out): {unlisted}"
+    missing = sorted(set(NOTEBOOKS) - set(in_folder))
+    assert not missing, f"in _toc.yml, but not in {DERIVATION_FOLDER}/: {missing}"
     assert list(NOTEBOOK_DIR.glob("*.ipynb")) == [], "the notebooks are kept as MyST Markdown"
-    assert sorted(MUTATIONS) == NOTEBOOKS
+    stale = sorted(set(MUTATIONS) - set(NOTEBOOKS))
+    assert not stale, f"MUTATIONS names notebooks that are not in _toc.yml: {stale}"
+    assert MUTATIONS, "no notebook has a false claim to test"
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
@@ -173,7 +179,7 @@ def test_notebook_is_well_formed(name: str) -> None:
 
 
 @pytest.mark.timeout(NOTEBOOK_TIMEOUT)
-@pytest.mark.parametrize("name", NOTEBOOKS)
+@pytest.mark.parametrize("name", [name for name in NOTEBOOKS if name in MUTATIONS])
 def test_false_claim_fails_execution(name: str) -> None:
     """The notebook runs clean up to the false claim, and stops there with AssertionError.
 
