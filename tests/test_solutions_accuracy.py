@@ -475,3 +475,57 @@ def test_log_trace_outside_range_is_finite() -> None:
     w = log_so3(mixed)  # trace below -1 near pi with a skew part
     assert np.isfinite(w).all()
     assert abs(np.linalg.norm(w) - math.pi) <= 1e-8
+
+
+# -- the graded inputs of so3-exp-log ------------------------------------------------------------
+
+
+def _hat_literal(w: np.ndarray) -> np.ndarray:
+    """[w]x built from cross products with the basis vectors (column j = w x e_j)."""
+    return np.column_stack([np.cross(w, e) for e in np.eye(3)])
+
+
+def test_expected_values_of_the_graded_inputs_agree_with_independent_oracles() -> None:
+    """The grader's expected values (the reference on the catalogue's inputs of so3-exp-log)
+    against cross products, SciPy's expm and SciPy's Rotation; and the grader judges SciPy's
+    values (an independent implementation) as passing."""
+    from scipy.linalg import expm
+
+    from grader.catalogue import VERDICTS, Assignment
+    from grader.verdicts import Status
+
+    assignment = Assignment.load(ROOT / "notebooks" / "so3-exp-log")
+    for test in assignment.tests:
+        if test.kind == VERDICTS:
+            continue
+        grade_id, inputs = test.grade_id, assignment.inputs[test.grade_id]
+        either = test.either_sign_mask(len(inputs))
+        reference = assignment.reference(test.function)
+        for i, x in enumerate(inputs):
+            e = reference(x)
+            if test.function == "hat":
+                np.testing.assert_array_equal(e, _hat_literal(x), err_msg=grade_id)
+            elif test.function == "vee":
+                skew = np.array([x[2, 1] - x[1, 2], x[0, 2] - x[2, 0], x[1, 0] - x[0, 1]]) / 2
+                np.testing.assert_allclose(e, skew, rtol=0, atol=1e-13, err_msg=grade_id)
+            elif test.function == "exp_so3":
+                scale = max(1.0, float(np.linalg.norm(x)))
+                np.testing.assert_allclose(
+                    e, expm(_hat_literal(x)), rtol=0, atol=1e-13 * scale, err_msg=grade_id
+                )
+            else:
+                oracle = Rotation.from_matrix(x).as_rotvec()
+                error = np.max(np.abs(e - oracle))
+                if either is not None and either[i]:
+                    error = min(error, np.max(np.abs(e + oracle)))
+                    assert abs(np.linalg.norm(e) - np.pi) < 1e-7, grade_id
+                assert error < 1e-9, f"{grade_id}[{i}]: off by {error:.3g} from SciPy"
+                assert np.linalg.norm(e) <= np.pi + 1e-12
+        if test.function == "exp_so3":
+            values = [expm(_hat_literal(x)).tolist() for x in inputs]
+        elif test.function == "log_so3":
+            values = [Rotation.from_matrix(x).as_rotvec().tolist() for x in inputs]
+        else:
+            continue
+        payload = {"grade_id": grade_id, "results": [[value, None] for value in values]}
+        assert assignment.judge(test, [payload]).status == Status.PASSED, grade_id

@@ -618,3 +618,98 @@ def test_log_se3_of_half_turns_symmetric_only_up_to_rounding_gives_back_the_tran
             scale = max(1.0, float(np.linalg.norm(Ts[i, :3, 3])))
             assert frobenius(Ts[i, :3, :3], R) <= 1e-14  # expm's own error: 1e-15 ... 1e-14
             assert dist(Ts[i, :3, 3], p) <= 1e-14 * scale
+
+
+# -- the graded inputs of se3-exp-log ------------------------------------------------------------
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    """[w]x from cross products with the basis vectors (column j = w x e_j)."""
+    return np.column_stack([np.cross(w, e) for e in np.eye(3)])
+
+
+def _twist_matrix(xi: np.ndarray) -> np.ndarray:
+    """The 4x4 matrix of a twist (v, w), written out here (not the reference's hat_se3)."""
+    out = np.zeros((4, 4))
+    out[:3, :3], out[:3, 3] = _skew(xi[3:]), xi[:3]
+    return out
+
+
+def _planar_matrix(xi: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -xi[2], xi[0]], [xi[2], 0.0, xi[1]], [0.0, 0.0, 0.0]])
+
+
+def _se3_assignment():
+    from grader.catalogue import Assignment
+
+    return Assignment.load(ROOT / "notebooks" / "se3-exp-log")
+
+
+def test_expected_values_of_the_graded_inputs_agree_with_scipy_expm() -> None:
+    """The grader's expected values (the reference on the catalogue's inputs of se3-exp-log),
+    and the second twist it accepts at tau = pi, against matrices written out here and SciPy's
+    expm."""
+    assignment = _se3_assignment()
+    for test in assignment.tests:
+        reference = assignment.reference(test.function)
+        for i, x in enumerate(assignment.inputs[test.grade_id]):
+            e = reference(x)
+            where = f"{test.grade_id}[{i}]"
+            if test.function == "hat_se3":
+                np.testing.assert_array_equal(e, _twist_matrix(x), err_msg=where)
+            elif test.function == "hat_se2":
+                np.testing.assert_array_equal(e, _planar_matrix(x), err_msg=where)
+            elif test.function == "vee_se3":
+                np.testing.assert_allclose(_twist_matrix(e), x, rtol=0, atol=1e-13, err_msg=where)
+            elif test.function == "vee_se2":
+                np.testing.assert_array_equal(_planar_matrix(e), x, err_msg=where)
+            elif test.function in ("exp_se3", "exp_se2"):
+                hat = _twist_matrix if test.function == "exp_se3" else _planar_matrix
+                scale = max(1.0, float(np.abs(x).max()))
+                np.testing.assert_allclose(
+                    e, expm(hat(x)), rtol=0, atol=1e-12 * scale, err_msg=where
+                )
+            else:
+                hat = _twist_matrix if test.function == "log_se3" else _planar_matrix
+                scale = max(1.0, float(np.abs(x).max()))
+                np.testing.assert_allclose(
+                    expm(hat(e)), x, rtol=0, atol=1e-12 * scale, err_msg=where
+                )
+                angle = np.linalg.norm(e[3:]) if test.function == "log_se3" else e[2]
+                assert -np.pi < angle <= np.pi + 1e-15, where  # norm rounds up at pi
+        if test.alternative is not None:
+            inputs = assignment.inputs[test.grade_id]
+            expected = np.array([reference(x) for x in inputs])
+            for x, e, other in zip(
+                inputs, expected, assignment.alternatives(test, inputs, expected), strict=True
+            ):
+                np.testing.assert_allclose(expm(_twist_matrix(other)), x, atol=1e-12 * 1e3)
+                assert np.max(np.abs(other + e)) > 1e-3  # the second twist is not -xi
+
+
+def test_comparing_up_to_sign_at_pi_would_be_wrong_both_ways() -> None:
+    """At tau = pi the catalogue accepts the transform's second twist, not -xi: comparing up
+    to sign would accept a twist of another transform and refuse the right one."""
+    import dataclasses
+
+    from grader.verdicts import Status
+
+    assignment = _se3_assignment()
+    test = assignment.test("log_se3_at_pi")
+    up_to_sign = dataclasses.replace(test, alternative=None, either_sign=True)
+    inputs = assignment.inputs[test.grade_id]
+    reference = assignment.reference(test.function)
+    expected = np.array([reference(x) for x in inputs])
+    others = assignment.alternatives(test, inputs, expected)
+
+    def judged(as_test, values) -> str:
+        rows = [[np.asarray(v).tolist(), None] for v in values]
+        return assignment.judge(as_test, [{"grade_id": test.grade_id, "results": rows}]).status
+
+    # (-v, -w) is not a twist of the transform: up to sign accepts it, the catalogue does not
+    assert (judged(up_to_sign, -expected), judged(test, -expected)) == (
+        Status.PASSED,
+        Status.FAILED,
+    )
+    # the second twist (v + w x p, -w) is: up to sign refuses it, the catalogue accepts it
+    assert (judged(up_to_sign, others), judged(test, others)) == (Status.FAILED, Status.PASSED)
