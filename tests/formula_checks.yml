@@ -1,4 +1,5 @@
-# Every display formula of book/*.md and the checks that verify it (tests/test_formula_checks.py).
+# Every display formula of the book's pages (the book/ entries of _toc.yml) and the checks that
+# verify it (tests/test_formula_checks.py); a page without display formulas has no entry here.
 # An entry names its formula by `label` (the `(eq-...)` after the closing $$, or `:label:` of
 # {math}) or, for a formula without a label, by `formula`: a piece of its LaTeX (single-quoted,
 # backslashes as in the page) found in exactly one display formula of the page.

@@ -2,7 +2,8 @@
 
 The book promises that each formula it displays is checked, in a derivation notebook or by an
 assertion in a code cell. ``tests/formula_checks.yml`` is the catalogue that keeps the promise
-checkable: it maps every display formula of ``book/*.md`` (``$$ ... $$`` blocks, ``{math}``
+checkable: it maps every display formula of the book's pages (the ``book/`` entries of
+``_toc.yml``, read by tests/book_toc.py; ``$$ ... $$`` blocks, ``{math}``
 directives and amsmath environments, also inside ``{prf:...}`` and other directives) to one or
 more named checks, and the tests below fail when a formula has no entry, when an entry matches
 no formula (or several), and when a named check does not exist or asserts nothing. They parse
@@ -28,12 +29,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import jupytext
-import pytest
 import yaml
 
+from tests.book_toc import DERIVATION_FOLDER, PAGE_FOLDER, read_toc
+
 ROOT = Path(__file__).resolve().parents[1]
-BOOK = ROOT / "book"
-NOTEBOOKS = ROOT / "notebooks" / "derivations"
 CATALOGUE = ROOT / "tests" / "formula_checks.yml"
 
 FENCE = re.compile(r"^\s*(`{3,}|~{3,})\s*(.*?)\s*$")
@@ -138,8 +138,14 @@ def display_formulas(page: str, text: str) -> list[Formula]:
 
 
 def book_pages() -> dict[str, str]:
-    """{file name: text} of the book's pages (book/README.md is not a page)."""
-    return {p.name: p.read_text() for p in sorted(BOOK.glob("*.md")) if p.name != "README.md"}
+    """{file name: text} of the book's pages, those of _toc.yml (an entry without its file is
+    reported by tests/test_book.py and left out here)."""
+    pages = {}
+    for page in read_toc(ROOT).pages:
+        path = ROOT / PAGE_FOLDER / f"{page}.md"
+        if path.is_file():
+            pages[path.name] = path.read_text()
+    return pages
 
 
 def load_catalogue() -> dict[str, list[dict]]:
@@ -162,9 +168,9 @@ def page_cell_tags(text: str) -> dict[str, list[str]]:
     return cells
 
 
-def notebook_cells(name: str) -> dict[str, str]:
+def notebook_cells(name: str, root: Path = ROOT) -> dict[str, str]:
     """{cell name (first tag): source} of the code cells of a derivation notebook."""
-    path = NOTEBOOKS / f"{name}.md"
+    path = root / DERIVATION_FOLDER / f"{name}.md"
     if not path.is_file():
         return {}
     nb = jupytext.read(path, fmt="md:myst")
@@ -179,13 +185,14 @@ def has_assert(source: str) -> bool:
     return any(isinstance(node, ast.Assert) for node in ast.walk(ast.parse(source)))
 
 
-def check_problem(check: str) -> str | None:
-    """None if the named check exists and asserts something, else what is wrong with it."""
+def check_problem(check: str, root: Path = ROOT) -> str | None:
+    """None if the named check exists and asserts something, else what is wrong with it (the
+    pages, notebooks and tests are those of the repository at ``root``)."""
     kind, _, target = check.partition(":")
     target = target.strip()
     if kind == "notebook":
         name, _, cell_id = target.partition("#")
-        cells = notebook_cells(name)
+        cells = notebook_cells(name, root)
         if not cells:
             return f"no derivation notebook {name}.md"
         if cell_id not in cells:
@@ -193,7 +200,7 @@ def check_problem(check: str) -> str | None:
         return None if has_assert(cells[cell_id]) else f"cell {cell_id!r} asserts nothing"
     if kind == "page":
         page, _, tag = target.partition("#")
-        path = BOOK / f"{page}.md"
+        path = root / PAGE_FOLDER / f"{page}.md"
         if not path.is_file():
             return f"no page book/{page}.md"
         blocks = page_cell_tags(path.read_text()).get(tag)
@@ -207,7 +214,7 @@ def check_problem(check: str) -> str | None:
         return None if has_assert(source) else f"the cell tagged {tag!r} asserts nothing"
     if kind == "test":
         file, _, function = target.partition("::")
-        path = ROOT / file
+        path = root / file
         if not path.is_file() or not function.startswith("test"):
             return f"no test file {file} or not a test name {function!r}"
         tree = ast.parse(path.read_text())
@@ -293,9 +300,11 @@ def test_every_display_formula_names_a_check() -> None:
 
 def test_a_formula_without_an_entry_is_reported() -> None:
     pages = book_pages()
-    page = "so3.md"
+    catalogue = load_catalogue()
+    page = next(page for page in pages if catalogue.get(page))  # one whose formulas all have one
     extra = pages[page] + "\n\n$$\n[a]_\\times = -[a]_\\times^\\top + 0\n$$\n"
-    problems = unchecked_formulas({page: extra}, load_catalogue())
+    assert unchecked_formulas({page: pages[page]}, catalogue) == []
+    problems = unchecked_formulas({page: extra}, catalogue)
     assert len(problems) == 1 and "has no named check" in problems[0], problems
 
 
@@ -304,7 +313,7 @@ def test_every_catalogue_entry_matches_one_formula() -> None:
     problems = []
     for page, entries in load_catalogue().items():
         if page not in pages:
-            problems.append(f"{page}: no such page in book/")
+            problems.append(f"{page}: not a page of the book (a book/ entry of _toc.yml)")
             continue
         formulas = display_formulas(page, pages[page])
         for entry in entries:
@@ -336,17 +345,60 @@ def test_every_named_check_exists_and_asserts() -> None:
     assert not problems, "\n".join(problems)
 
 
-@pytest.mark.parametrize(
-    "check",
-    [
-        "notebook: 01-hat-map-and-lemma#no-such-cell",
-        "notebook: 99-missing#setup",
-        "notebook: 01-hat-map-and-lemma#imports",  # exists, asserts nothing
-        "page: so3#no-such-tag",
-        "page: lie-groups#remove-input",  # the figure cell: asserts nothing
-        "test: tests/test_layout.py::test_no_such_function",
-        "sympy: somewhere",
-    ],
-)
-def test_a_missing_or_empty_check_is_reported(check: str) -> None:
-    assert check_problem(check) is not None
+CHECKED_PAGE = """\
+# A page
+
+```{code-cell} ipython3
+:tags: [check-sum]
+assert 1 + 1 == 2
+```
+
+```{code-cell} ipython3
+:tags: [remove-input]
+print("a figure")
+```
+"""
+CHECKED_NOTEBOOK = """\
+# A derivation
+
+```{code-cell} ipython3
+:tags: [imports]
+import math
+```
+
+```{code-cell} ipython3
+:tags: [identity]
+assert math.cos(0) == 1
+```
+"""
+
+
+def test_a_missing_or_empty_check_is_reported(tmp_path: Path) -> None:
+    """Each kind of check is found when it exists and asserts, and reported when it is missing
+    or asserts nothing (in a repository made here: a page, a notebook and a test file)."""
+    (tmp_path / PAGE_FOLDER).mkdir()
+    (tmp_path / PAGE_FOLDER / "page.md").write_text(CHECKED_PAGE)
+    (tmp_path / DERIVATION_FOLDER).mkdir(parents=True)
+    (tmp_path / DERIVATION_FOLDER / "01-derivation.md").write_text(CHECKED_NOTEBOOK)
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_it.py").write_text("def test_it():\n    assert True\n")
+    for check in [
+        "notebook: 01-derivation#identity",
+        "page: page#check-sum",
+        "test: tests/test_it.py::test_it",
+    ]:
+        assert check_problem(check, tmp_path) is None, check
+    reported = {
+        "notebook: 01-derivation#no-such-cell": "no code cell named 'no-such-cell'",
+        "notebook: 99-missing#setup": "no derivation notebook 99-missing.md",
+        "notebook: 01-derivation#imports": "cell 'imports' asserts nothing",
+        "page: page#no-such-tag": "no code cell tagged 'no-such-tag'",
+        "page: missing#check-sum": "no page book/missing.md",
+        "page: page#remove-input": "the cell tagged 'remove-input' asserts nothing",
+        "test: tests/test_it.py::test_no_such_function": "no function test_no_such_function",
+        "test: tests/test_missing.py::test_it": "no test file tests/test_missing.py",
+        "sympy: somewhere": "unknown kind of check 'sympy'",
+    }
+    for check, problem in reported.items():
+        found = check_problem(check, tmp_path)
+        assert found is not None and problem in found, (check, found)
