@@ -330,8 +330,9 @@ def test_derivation_notebook_ran_clean_in_the_build(name: str) -> None:
     first); the build itself fails on an error (execute.allow_errors is false)."""
     require_build()
     source = jupytext.read(ROOT / DERIVATION_FOLDER / f"{name}.md", fmt="md:myst")
-    executed_path = HTML.parent / "jupyter_execute" / DERIVATION_FOLDER
-    executed = nbformat.read(executed_path / f"{name}.ipynb", as_version=4)
+    executed_path = HTML.parent / "jupyter_execute" / DERIVATION_FOLDER / f"{name}.ipynb"
+    assert executed_path.is_file(), f"the build did not execute {name}: rebuild the book"
+    executed = nbformat.read(executed_path, as_version=4)
     code = [c for c in executed.cells if c.cell_type == "code"]
     assert [c.source for c in code] == [c.source for c in source.cells if c.cell_type == "code"], (
         f"the build executed an older {name}: rebuild the book"
