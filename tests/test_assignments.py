@@ -270,11 +270,15 @@ def test_the_inputs_visit_the_regimes_of_the_assignment(folder_, check) -> None:
     assert eval(f"({check.holds})", namespace), f"{check.grade_id}: not {check.why}"  # noqa: S307
 
 
-def test_the_kernel_gets_exactly_the_catalogues_inputs(assignment, tmp_path) -> None:
-    """The inputs are not in any cell: the grader writes the catalogue's own arrays (bit for
-    bit) into the folder the notebook runs in, and judges against the same arrays."""
+def test_the_kernel_gets_exactly_the_catalogues_inputs(assignment, source, tmp_path) -> None:
+    """The inputs are not in any cell: the grader (``ProvideInputs``, before the notebook runs)
+    writes the catalogue's own arrays, bit for bit, into the folder the notebook runs in, and
+    judges against the same arrays."""
+    from grader.preprocessors import ProvideInputs
+
+    resources = {"nbgrader": {"assignment": assignment.name}, "metadata": {"path": str(tmp_path)}}
+    ProvideInputs(source_directory=str(assignment.folder.parent)).preprocess(source, resources)
     path = tmp_path / grading.INPUTS_FILE
-    assignment.write_inputs(path)
     for test in assignment.tests:
         if test.kind != VERDICTS:
             sent = grading.inputs_of(test.grade_id, str(path))
