@@ -1,7 +1,7 @@
 """Autograding a class: several submissions at a time, nothing lost when grading stops.
 
 nbgrader grades one submission per call and its SQLite gradebook takes one writer at a time, so
-``Course.autograde`` grades through this module:
+the ``autograde`` command (``grader/commands/autograde.py``) grades through this module:
 
 - **Workers.** Each submission is graded by nbgrader's own autograder in a process of its own
   (``python -m grader.autograde worker STAGE``), with its own sandboxed kernel, against a
@@ -49,14 +49,13 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO
 
 from nbgrader.api import Base, Gradebook, MissingEntry
-from sqlalchemy import create_engine, delete, select
+from sqlalchemy import delete, select
 from sqlalchemy.engine import Engine
 
-if TYPE_CHECKING:
-    from grader.course import Course
+from grader.course import Course, engine_for
 
 MARKER = ".grading-run.json"
 STAGING = "staging"
@@ -77,7 +76,6 @@ SUBMISSION_TABLES = ("submitted_assignment", "submitted_notebook", "grade", "com
 # Kept from the old rows when a submission is graded again (a human's marks).
 MANUAL_GRADE = ("manual_score", "extra_credit")
 MANUAL_COMMENT = ("manual_comment",)
-SQLITE_WAIT_SECONDS = 120  # how long a writer waits for another's SQLite lock
 
 
 # -- hashes ----------------------------------------------------------------------------------
@@ -117,13 +115,6 @@ def grading_hash(course: Course, assignment: str) -> str:
 
 
 # -- the gradebook: private copies and the one transaction -----------------------------------
-
-
-def engine_for(url: str) -> Engine:
-    """An engine on a gradebook URL; SQLite writers wait for each other's locks."""
-    if url.startswith("sqlite"):
-        return create_engine(url, connect_args={"timeout": SQLITE_WAIT_SECONDS})
-    return create_engine(url, pool_pre_ping=True)
 
 
 def make_template(main: Engine, path: Path, course_id: str) -> None:
@@ -293,24 +284,6 @@ def recover(course: Course, main: Engine, assignment: str, students: Iterable[st
             shutil.rmtree(path, ignore_errors=True)
 
 
-def graded_state(course: Course, main: Engine, assignment: str, student: str) -> dict | None:
-    """The marker of the student's graded submission if it stands (its id is the gradebook's
-    and the submitted files are those that were graded), else None."""
-    place = places(course, assignment, student)
-    marker = read_marker(place.autograded)
-    if not marker:
-        return None
-    try:
-        current = recorded_submission_id(main, assignment, student)
-    except MissingEntry:
-        return None
-    if current is None or marker.get("submission_id") != current:
-        return None
-    if marker.get("submission_hash") != submission_hash(course, assignment, student):
-        return None
-    return marker
-
-
 # -- progress --------------------------------------------------------------------------------
 
 
@@ -395,19 +368,6 @@ class Outcome:
     extra: dict = field(default_factory=dict)
 
 
-def parse_shard(text: str | None) -> tuple[int, int] | None:
-    """``K/N`` -> (K, N) with 1 <= K <= N; None for None."""
-    if text is None:
-        return None
-    try:
-        k, n = (int(part) for part in text.split("/"))
-    except ValueError:
-        raise ValueError(f"--shard takes K/N (for example 2/3), not {text!r}") from None
-    if not 1 <= k <= n:
-        raise ValueError(f"--shard {text}: K must be between 1 and N")
-    return k, n
-
-
 def shard_of(students: list[str], shard: tuple[int, int] | None) -> list[str]:
     """The students of shard K of N: every N-th of the sorted list, starting at the K-th. Every
     student is in exactly one shard, whichever machine computes it."""
@@ -446,9 +406,11 @@ class Run:
         assignment: str,
         jobs: int,
         on_done: Callable[[Outcome], None],
+        started: subprocess.Popen | None = None,
     ) -> None:
         self.course, self.assignment, self.jobs = course, assignment, max(1, jobs)
         self.on_done = on_done
+        self.started = started  # a worker started before the run (``start_worker``)
         self.main = engine_for(course.coursedir.db_url)
         self.lock = threading.Lock()  # one commit at a time
         self.report_lock = threading.Lock()  # one report line at a time
@@ -478,8 +440,11 @@ class Run:
                         if not queue:
                             break
                         student = queue.pop()
+                        if worker is None and self.started is not None:
+                            worker, self.started = self.started, None
+                            workers.add(worker)
                         if worker is None:
-                            worker = self.start_worker(log)
+                            worker = start_worker(self.course.root, log)
                             workers.add(worker)
                     outcome = self.grade_one(worker, student)
                     if outcome.extra.get("worker_died") or worker.poll() is not None:
@@ -511,21 +476,12 @@ class Run:
                 thread.join()
             raise
         finally:
+            stop_worker(self.started)
+            self.started = None
             shutil.rmtree(self.stage, ignore_errors=True)
             self.main.dispose()
         if errors:
             raise errors[0]
-
-    def start_worker(self, log) -> subprocess.Popen:
-        return subprocess.Popen(
-            [sys.executable, "-m", "grader.autograde", "worker"],
-            cwd=self.course.root,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=log,
-            text=True,
-            bufsize=1,
-        )
 
     def grade_one(self, worker: subprocess.Popen, student: str) -> Outcome:
         """Hand one submission to ``worker``; when it is graded, commit it."""
@@ -617,6 +573,28 @@ class Run:
         return Outcome(student, True, seconds)
 
 
+def start_worker(root: Path, log: IO) -> subprocess.Popen:
+    """A grading worker (``python -m grader.autograde worker``) in the course folder ``root``;
+    what it logs goes to ``log``. It imports nbgrader while the caller goes on."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "grader.autograde", "worker"],
+        cwd=root,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=log,
+        text=True,
+        bufsize=1,
+    )
+
+
+def stop_worker(worker: subprocess.Popen | None) -> None:
+    """End a worker that was given nothing to grade."""
+    if worker is not None and worker.poll() is None:
+        worker.kill()
+    if worker is not None:
+        worker.wait()
+
+
 def read_json(path: Path) -> dict:
     """The JSON object in ``path``, or {} when there is none or it is not JSON."""
     try:
@@ -636,9 +614,10 @@ def worker() -> int:
     _end_with_parent()
     answers = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)
-    from grader.course import Course, _last_error, _put_own_scripts_on_path, load_config
+    from grader.commands import last_error
+    from grader.course import load_config, put_own_scripts_on_path
 
-    _put_own_scripts_on_path()
+    put_own_scripts_on_path()
     for line in sys.stdin:
         job = json.loads(line)
         config = load_config()
@@ -661,7 +640,7 @@ def worker() -> int:
             "seconds": round(time.monotonic() - start, 2),
         }
         if not out["success"]:
-            out["reason"] = _last_error(result)
+            out["reason"] = last_error(result)
         Path(job["result"]).write_text(json.dumps(out))
         answers.write(json.dumps({"done": job["student"]}) + "\n")
     return 0

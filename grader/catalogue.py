@@ -4,7 +4,7 @@ A folder under ``notebooks/`` with a ``catalogue.toml`` is an assignment. Its ca
 the notebook, the module of reference functions (``solutions``), the module of input
 generators (a file of the folder) and, per graded cell, the function, the regime, the points,
 how the inputs are made (generator, seed, parameters), the tolerances, the hint and the book
-chapter; see ``notebooks/so3-exp-log/catalogue.toml`` and ``grader/README.md``. Nothing here
+chapter; see ``notebooks/<assignment>/catalogue.toml`` and ``grader/README.md``. Nothing here
 knows an assignment: the judging is ``compare`` / ``compare_verdicts`` of the kernel module
 ``grader/kernel/grading.py``, with the expected values computed here, outside the kernel.
 """

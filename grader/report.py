@@ -41,7 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from grader.verdicts import Status
+from grader.verdicts import Status, Verdict
 
 NO_VERDICT = "no verdict recorded"
 # Where the built book is, seen from grader/reports/ (SO3_BOOK_URL: where students read it).
@@ -62,12 +62,18 @@ class Question:
 
 @dataclass
 class Student:
-    """One student of the gradebook and what was recorded for the assignment."""
+    """One student of the gradebook and what was recorded for the assignment (the ledger's
+    entry: the verdicts and faults of a graded submission, the findings of its files)."""
 
     student_id: str
-    status: str
+    status: Status
     scores: dict[str, float] = field(default_factory=dict)
-    entry: dict = field(default_factory=dict)  # autograde's report for this student
+    verdicts: dict[str, Verdict] = field(default_factory=dict)
+    faults: list[dict] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    tampering: list[str] = field(default_factory=list)
+    suspicious: list[str] = field(default_factory=list)
+    reason: str | None = None  # why it is not graded
 
 
 @dataclass
@@ -106,17 +112,16 @@ def discrimination(item: Sequence[float], totals: Sequence[float]) -> float | No
 
 def _reasons(student: Student) -> list[str]:
     """Why a human should look at a submission (empty: no reason)."""
-    entry = student.entry
     reasons = []
     if student.status == Status.UNGRADED:
-        reasons.append(f"could not be graded: {entry.get('reason') or 'see the autograde report'}")
-    reasons += [f"problem: {p}" for p in entry.get("problems", [])]
-    reasons += [f"tampering: {t}" for t in entry.get("tampering", [])]
-    for grade_id, cell in sorted(entry.get("cells", {}).items()):
-        if cell.get("status") == Status.REJECTED:
+        reasons.append(f"could not be graded: {student.reason or 'see the autograde report'}")
+    reasons += [f"problem: {p}" for p in student.problems]
+    reasons += [f"tampering: {t}" for t in student.tampering]
+    for grade_id, verdict in sorted(student.verdicts.items()):
+        if verdict.status == Status.REJECTED:
             reasons.append(f"results rejected: {grade_id}")
-    reasons += [f"suspicious: {s}" for s in entry.get("suspicious", [])]
-    reasons += [f"fault: {f.get('text', '')}" for f in entry.get("faults", [])]
+    reasons += [f"suspicious: {s}" for s in student.suspicious]
+    reasons += [f"fault: {f.get('text', '')}" for f in student.faults]
     return reasons
 
 
@@ -131,19 +136,20 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
         for s in graded:
             if scores and s.scores.get(q.grade_id, 0.0) >= q.max_score:
                 continue
-            cell = s.entry.get("cells", {}).get(q.grade_id)
-            if cell is not None and cell.get("status") == Status.PASSED:
+            found = s.verdicts.get(q.grade_id)
+            if found is not None and found.status == Status.PASSED:
                 continue
-            kind = (cell or {}).get("failure") or (cell or {}).get("status") or NO_VERDICT
-            groups.setdefault(kind, []).append((s.student_id, cell or {}))
+            kind = str(found.failure or found.status) if found else NO_VERDICT
+            groups.setdefault(kind, []).append((s.student_id, found))
         failures = []
         for kind, members in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
             members.sort(key=lambda m: m[0])
             first = members[0][1]
+            message = (first.public_message or first.message or "") if first else ""
             failures.append(
                 {
                     "kind": kind,
-                    "message": first.get("public_message") or first.get("message") or "",
+                    "message": message,
                     "students": len(members),
                     "student_ids": [m[0] for m in members],
                 }
@@ -171,7 +177,7 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
             {"grade_id": q["grade_id"], "regime": q["regime"], "pass_rate": q["pass_rate"]}
         )
     review = [
-        {"student": s.student_id, "status": s.status, "reasons": reasons}
+        {"student": s.student_id, "status": str(s.status), "reasons": reasons}
         for s in data.students
         if (reasons := _reasons(s))
     ]

@@ -1,5 +1,6 @@
 """The parts of parallel autograding (grader/autograde.py) that need no kernel: shares of the
-class, the one transaction that records a grade, recovery after a kill, progress."""
+class (``--shard``, read by grader/course.py), the one transaction that records a grade,
+recovery after a kill, progress."""
 
 from __future__ import annotations
 
@@ -23,15 +24,14 @@ from grader.autograde import (
     MARKER,
     Places,
     Progress,
-    engine_for,
     install,
     make_template,
     merge_submission,
-    parse_shard,
     recorded_submission_id,
     recover,
     shard_of,
 )
+from grader.course import engine_for, parse_shard
 
 COURSE = "test-course"
 # nbgrader's own add_submission warns about its ORM session; not ours to fix
