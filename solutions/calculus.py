@@ -46,7 +46,6 @@ from solutions.se3 import (
     JACOBIAN_SERIES_MAX_ANGLE_SQ,
     _check_homogeneous,
     _check_rotation,
-    _matrix,
     _vectors,
     adjoint_se3,
     exp_se3,
@@ -231,13 +230,14 @@ def _coefficients(w: FloatArray, inverse: bool) -> tuple[FloatArray, ...]:
         e[series] = _horner(s2, _SERIES_E) * scale2
         f[series] = _horner(s2, _SERIES_F) * (scale2 * scale)
     # [a]x**2 = a a^T - |a|**2 I: |a|**2 = 1, or tau**2 where a = w
-    f_diag = f.copy()
+    f_diag = f
     if small.any():
+        f_diag = f.copy()
         f_diag[small] *= t2[small]
     return w / tau, beta, gamma, B, k, e, f, f_diag
 
 
-def _q_block(
+def _q_entries(
     a: FloatArray,
     v: FloatArray,
     B: FloatArray,
@@ -248,30 +248,57 @@ def _q_block(
     sign: float,
     out: FloatArray,
 ) -> None:
-    """``out[:, i, j] = Q_ij`` (``Q(v, w)``, or ``Q(-v, -w)`` with ``sign = -1``): the symmetric
-    part ``k (v_i a_j + a_i v_j) + p f a_i a_j - (2 k p + p f_diag) delta_ij`` (``p = a . v``) plus
-    ``sign [B v + p e a]x``. ``a, v`` rows ``(3, n)``, ``out`` of shape ``(n, 3, 3)``."""
+    """``out[i, j] = Q_ij`` (``Q(v, w)``, or ``Q(-v, -w)`` with ``sign = -1``): the symmetric
+    part ``q_i a_j + a_i q_j - (2 k + f_diag) p delta_ij`` with ``p = a . v`` and
+    ``q = k v + (p f/2) a`` (``= k (v_i a_j + a_i v_j) + p f a_i a_j - ...``), plus
+    ``sign [B v + p e a]x``. ``a, v`` rows ``(3, n)``, ``out`` ``(3, 3, n)``."""
     p = a[0] * v[0]
     p += a[1] * v[1]
     p += a[2] * v[2]
-    pf = p * f
-    kv = [k * v[i] for i in range(3)]
-    h = [kv[i] + pf * a[i] for i in range(3)]  # S_ij = kv_i a_j + a_i h_j
-    pe = p * e
-    u = [B * v[i] + pe * a[i] for i in range(3)]
+    half_pf = 0.5 * p
+    half_pf *= f
+    q = np.multiply(k, v)
+    q += half_pf * a
+    pe = np.multiply(p, e, out=half_pf)
+    u = np.multiply(B, v)
+    u += pe * a
     d = 2.0 * k
     d += f_diag
     d *= p
     for i in range(3):
-        t = np.multiply(kv[i], a[i], out=out[:, i, i])
-        t += a[i] * h[i]
+        t = np.multiply(q[i], a[i], out=out[i, i])
+        t += t
         t -= d
+    low, high = (np.subtract, np.add) if sign > 0 else (np.add, np.subtract)
     for i, j, m in _CYCLIC:
-        sym = kv[i] * a[j]
-        sym += a[i] * h[j]
-        skew = u[m] if sign > 0 else -u[m]
-        np.subtract(sym, skew, out=out[:, i, j])
-        np.add(sym, skew, out=out[:, j, i])
+        sym = np.multiply(q[i], a[j], out=d)
+        sym += a[i] * q[j]
+        low(sym, u[m], out=out[i, j])
+        high(sym, u[m], out=out[j, i])
+
+
+def _so3_entries(a: FloatArray, beta: FloatArray, gamma: FloatArray, out: FloatArray) -> None:
+    """``out[i, j]`` (``(3, 3, n)``) set to ``I + beta [a]x + gamma [a]x**2``, entry by entry
+    by the operations of ``solutions.se3._matrix`` (the same bits)."""
+    s0, s1, s2 = a * a
+    for i, (x, y) in enumerate(((s1, s2), (s0, s2), (s0, s1))):
+        t = np.add(x, y, out=out[i, i])
+        t *= gamma
+        np.subtract(1.0, t, out=t)
+    for i, j, m in _CYCLIC:
+        sym = gamma * (a[i] * a[j])
+        skew = beta * a[m]
+        np.subtract(sym, skew, out=out[i, j])
+        np.add(sym, skew, out=out[j, i])
+
+
+def _product(A: FloatArray, B: FloatArray, out: FloatArray) -> None:
+    """``out[i, j] = sum_k A[i, k] B[k, j]`` for ``(3, 3, n)`` stacks of 3x3 matrices."""
+    for i in range(3):
+        for j in range(3):
+            t = np.multiply(A[i, 0], B[0, j], out=out[i, j])
+            t += A[i, 1] * B[1, j]
+            t += A[i, 2] * B[2, j]
 
 
 def _rows(x: FloatArray) -> FloatArray:
@@ -280,53 +307,42 @@ def _rows(x: FloatArray) -> FloatArray:
 
 
 def _jacobian_se3(xi: ArrayLike, right: bool, inverse: bool) -> FloatArray:
-    """``J_l(xi)``, ``J_r(xi) = J_l(-xi)`` or their inverses, shape ``(..., 6, 6)``."""
+    """``J_l(xi)``, ``J_r(xi) = J_l(-xi)`` or their inverses, shape ``(..., 6, 6)``.
+
+    Per block the 36 entries are computed as contiguous rows of a ``(6, 6, n)`` workspace (the
+    lower-left block stays zero), then written into the output by one transposing copy.
+    """
     flat, batch = _vectors(xi, "xi", 6)
     n = flat.shape[0]
-    out = np.empty((n, 6, 6))
-    out[:, 3:, :3] = 0.0
+    out = np.empty((n, 36))
     sign = -1.0 if right else 1.0
+    stage = np.zeros((6, 6, min(n, _BLOCK)))
+    scratch = np.empty((2, 3, 3, min(n, _BLOCK))) if inverse else None
     for start in range(0, n, _BLOCK):
         stop = min(start + _BLOCK, n)
+        m = stop - start
+        rows = stage[:, :, :m]
         a, beta, gamma, B, k, e, f, fd = _coefficients(_rows(flat[start:stop, 3:]), inverse)
         v = _rows(flat[start:stop, :3])
         huge = np.abs(v).max(axis=0, initial=0.0) > _RESCALE_ABOVE
         if huge.any():
             v = np.where(huge, 0.125 * v, v)
-        block = out[start:stop]
         if right:
             np.negative(beta, out=beta)
+        _so3_entries(a, beta, gamma, rows[:3, :3])
+        rows[3:, 3:] = rows[:3, :3]
         if inverse:
-            Jinv = _matrix(a, beta, gamma)
-            Q = np.empty_like(Jinv)
-            _q_block(a, v, B, k, e, f, fd, sign, Q)
-            block[:, :3, :3] = Jinv
-            block[:, 3:, 3:] = Jinv
-            np.negative(Jinv @ Q @ Jinv, out=block[:, :3, 3:])
+            Q, X = scratch[0, :, :, :m], scratch[1, :, :, :m]
+            _q_entries(a, v, B, k, e, f, fd, sign, Q)
+            _product(Q, rows[3:, 3:], X)
+            _product(rows[3:, 3:], X, rows[:3, 3:])
+            np.negative(rows[:3, 3:], out=rows[:3, 3:])
         else:
-            _write_so3_blocks(a, beta, gamma, block)
-            _q_block(a, v, B, k, e, f, fd, sign, block[:, :3, 3:])
+            _q_entries(a, v, B, k, e, f, fd, sign, rows[:3, 3:])
         if huge.any():
-            block[huge, :3, 3:] *= 8.0
+            rows[:3, 3:, huge] *= 8.0
+        out[start:stop] = rows.reshape(36, m).T
     return out.reshape(batch + (6, 6))
-
-
-def _write_so3_blocks(a: FloatArray, beta: FloatArray, gamma: FloatArray, out: FloatArray) -> None:
-    """Both diagonal blocks ``out[:, :3, :3]`` and ``out[:, 3:, 3:]`` of ``(n, 6, 6)`` set to
-    ``I + beta [a]x + gamma [a]x**2``, entry by entry as ``solutions.se3._matrix`` (same bits)."""
-    s0, s1, s2 = a * a
-    for i, (p, q) in enumerate(((s1, s2), (s0, s2), (s0, s1))):
-        t = np.add(p, q, out=out[:, i, i])
-        t *= gamma
-        np.subtract(1.0, t, out=t)
-        out[:, 3 + i, 3 + i] = t
-    for i, j, m in _CYCLIC:
-        sym = gamma * (a[i] * a[j])
-        skew = beta * a[m]
-        np.subtract(sym, skew, out=out[:, i, j])
-        np.add(sym, skew, out=out[:, j, i])
-        out[:, 3 + i, 3 + j] = out[:, i, j]
-        out[:, 3 + j, 3 + i] = out[:, j, i]
 
 
 def left_jacobian_se3(xi: ArrayLike) -> FloatArray:
