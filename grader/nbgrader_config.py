@@ -79,9 +79,10 @@ c.CourseDirectory.db_url = os.environ.get(
     "SO3_GRADEBOOK_URL", "sqlite:///" + str(GRADER / "gradebook.db")
 )
 # An assignment folder (notebooks/<assignment>/) holds its notebook, the test helpers
-# grading.py (released beside it), its catalogue of graded tests and their input generators.
-# The catalogue and the generators stay with the instructor: they are not released, and not
-# copied into the folders the submissions run in.
+# grading.py (released beside it), its catalogue of graded tests, their input generators and
+# its known mistakes (mistakes.toml, which the tests read). The catalogue, the generators and
+# the mistakes stay with the instructor: they are not released, and not copied into the
+# folders the submissions run in.
 c.CourseDirectory.ignore = [
     ".ipynb_checkpoints",
     "*.pyc",
@@ -90,6 +91,7 @@ c.CourseDirectory.ignore = [
     "*.md",
     "catalogue.toml",
     "generators.py",
+    "mistakes.toml",
     # autograde's commit marker (grader/autograde.py): not copied into feedback, and one a
     # student submits is replaced by the grader's own
     ".grading-run.json",
