@@ -461,6 +461,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_book:
         progress("book: clean build, cached rebuild")
         sections.append(book_table(book_build.book(smoke=smoke)))
+    sections.append(importlib.import_module("bench.command_cost").section(smoke, progress))
     progress("done")
 
     body = []
