@@ -1,10 +1,15 @@
 """Speed and accuracy of ``solutions.exp_so3`` / ``solutions.log_so3`` against SciPy's ``Rotation``,
-and speed of ``solutions.exp_se3`` / ``solutions.log_se3`` against SciPy's ``RigidTransform``.
+speed of ``solutions.exp_se3`` / ``solutions.log_se3`` against SciPy's ``RigidTransform``, and of
+the SE(3) Jacobian ``solutions.left_jacobian_se3`` against ``solutions.exp_se3`` on the same twists.
 
 Speed: rotations (or twists) per second of both libraries on the same inputs, in the same run,
 the two timed alternately (so that a change of machine load hits both); the median of the runs
 is reported. SciPy's exponential coordinates are ordered ``(w, v)``, ours ``(v, w)``: SciPy gets
 its inputs already in its order, and the reordering is not timed.
+
+The Jacobian row times ``left_jacobian_se3`` against ``exp_se3`` in the same way (the goal: at
+most 2x the time of the exponential at 1e6, whose output is 2.25x smaller). Run it alone with
+``python -m bench.numerics`` (``--smoke``: tiny batches, few calls).
 
 Accuracy: the largest error per angle regime, against a reference written here at 50 significant
 digits with mpmath only:
@@ -23,6 +28,7 @@ digits with mpmath only:
 from __future__ import annotations
 
 import gc
+import math
 import statistics
 import time
 from collections.abc import Callable
@@ -32,7 +38,7 @@ import mpmath
 import numpy as np
 from scipy.spatial.transform import RigidTransform, Rotation
 
-from solutions import exp_se3, exp_so3, log_se3, log_so3
+from solutions import exp_se3, exp_so3, left_jacobian_se3, log_se3, log_so3
 
 DPS = 50
 
@@ -142,6 +148,68 @@ def speed(
             mine, scipy = _compare(ours, theirs, x, runs, calls, x_scipy)
             results.append(Speed(name, batch, mine, scipy, runs, calls))
     return results
+
+
+JACOBIAN_GOAL = 2.0  # left_jacobian_se3 at most 2x the time of exp_se3 at 1e6 twists
+
+
+@dataclass
+class JacobianSpeed:
+    batch: int
+    jacobian: float  # seconds per call of left_jacobian_se3 (median)
+    exp: float  # seconds per call of exp_se3 on the same twists (median)
+    runs: int
+    calls: int
+
+    @property
+    def ratio(self) -> float:
+        """Time of the Jacobian over the time of the exponential (the goal: at most 2 at 1e6)."""
+        return self.jacobian / self.exp
+
+
+def jacobian_speed(batches: list[int], runs: int, max_calls: int = 5000) -> list[JacobianSpeed]:
+    """Median seconds per call of ``left_jacobian_se3`` and ``exp_se3`` on the same twists (the
+    rotation vectors of ``speed``, translations with normal entries; their own generator, so
+    that the other sections draw the same samples), timed alternately, per batch size."""
+    rng = np.random.default_rng(20261221)
+    n = max(batches)
+    xi_all = np.concatenate([rng.normal(size=(n, 3)), random_rotation_vectors(n, rng)], axis=1)
+    results = []
+    for batch in batches:
+        x = xi_all[0] if batch == 1 else xi_all[:batch]
+        calls = max(1, min(max_calls, 500_000 // batch))
+        jac, exp = _compare(left_jacobian_se3, exp_se3, x, runs, calls)
+        results.append(JacobianSpeed(batch, jac, exp, runs, calls))
+    return results
+
+
+def _microseconds(seconds: float) -> str:
+    """Four significant digits, without an exponent (as the speed table of ``bench.run``)."""
+    us = seconds * 1e6
+    return f"{us:.0f}" if us >= 1000 else f"{us:.4g}"
+
+
+def jacobian_speed_lines(results: list[JacobianSpeed], goal_batch: int = 10**6) -> list[str]:
+    """The Jacobian rows as a markdown table, with the goal at ``goal_batch``."""
+    lines = [
+        f"**SE(3) Jacobian** (median of {results[0].runs} runs, `left_jacobian_se3` and "
+        "`exp_se3` timed alternately on the same twists; ratio = Jacobian time / exp time)",
+        "",
+        "| batch | left_jacobian_se3: µs per call | exp_se3: µs per call | "
+        "Jacobians/s | time ratio (×) | goal (≤ 2× exp_se3 at 1e6) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in results:
+        goal = "-"
+        if r.batch == goal_batch:
+            goal = f"<= {JACOBIAN_GOAL:.1f}: {'met' if r.ratio <= JACOBIAN_GOAL else 'NOT met'}"
+        power = round(math.log10(r.batch))
+        batch = f"1e{power}" if r.batch >= 1000 and 10**power == r.batch else str(r.batch)
+        lines.append(
+            f"| {batch} | {_microseconds(r.jacobian)} | {_microseconds(r.exp)} | "
+            f"{r.batch / r.jacobian:.3g} | {r.ratio:.2f} | {goal} |"
+        )
+    return lines
 
 
 def output_allocation(batch: int, runs: int) -> float:
@@ -296,3 +364,18 @@ def accuracy(samples: int, rng: np.random.Generator) -> list[Accuracy]:
             )
         )
     return results
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description="the SE(3) Jacobian row of the speed section")
+    parser.add_argument("--smoke", action="store_true", help="batches 1, 10, 100; 20 calls")
+    args = parser.parse_args()
+    smoke_batches, full_batches = [1, 10, 100], [1, 1000, 10**6]
+    rows = jacobian_speed(
+        smoke_batches if args.smoke else full_batches,
+        runs=5 if args.smoke else 7,
+        max_calls=20 if args.smoke else 5000,
+    )
+    print("\n".join(jacobian_speed_lines(rows)))
