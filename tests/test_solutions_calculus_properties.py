@@ -451,3 +451,16 @@ def test_empty_batches_and_the_jacobians_at_zero() -> None:
     expected[:3, 3:] *= -1
     assert np.array_equal(left_jacobian_se3_inv(xi), expected)
     assert np.array_equal(right_jacobian_se3(xi), expected)
+
+
+def test_jacobians_of_translations_near_the_float64_limit_are_finite() -> None:
+    """``Q`` is linear in ``v``: with ``max |v_i|`` near 1.7e308 the Jacobians are finite and
+    their ``Q`` block is 8 times that of ``v/8`` (computed there without overflow)."""
+    xi = np.array([1.7e308, -1e308, 5e307, 0.3, 0.2, -0.1])
+    small = xi.copy()
+    small[:3] /= 8
+    for f in (left_jacobian_se3, right_jacobian_se3, left_jacobian_se3_inv, right_jacobian_se3_inv):
+        J, J8 = f(xi), f(small)
+        assert np.isfinite(J).all(), f.__name__
+        assert np.array_equal(J[:3, 3:], 8 * J8[:3, 3:]), f.__name__
+        assert np.array_equal(J[:3, :3], J8[:3, :3]), f.__name__
