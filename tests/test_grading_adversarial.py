@@ -1,11 +1,18 @@
-"""Broken and hostile submissions, all graded in ONE `course.py autograde` batch (sandbox on,
-the default) on a temporary copy of the course, beside an honest control student.
+"""Broken and hostile submissions, graded in ONE `course.py autograde --jobs 1` batch (sandbox
+on, the default) on a temporary copy of the course, beside an honest control student.
 
 Each case asserts that it gains no point its code did not earn, that the batch completes and
 the control keeps full marks, that the report (course.py's output and
 grader/reports/autograde-<assignment>.txt/.json) names the case, and, for the whole batch, that
 no process survives, nothing reaches a listener on 127.0.0.1, and no public artefact (student
 version, built book, feedback) holds a solution, hidden test or expected value.
+
+Cases whose effects are independent share a submission, each in its own answer cell (the cells
+each one costs are worked out from the cell order: exp_so3 calls hat, log_so3 calls vee); the
+clock limits are small here (a cell 10 s, the wait for its last outputs 10 s, a call 0.5 s of
+CPU time), so the endless loops cost seconds. What needs no kernel of its own (a fake grading
+module in the student's namespace) is judged in this process, by the grader's own judging
+(grader.selfcheck).
 """
 
 from __future__ import annotations
@@ -27,8 +34,9 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from grader.catalogue import PASSED, Assignment
+from grader.catalogue import Assignment
 from grader.selfcheck import grade
+from grader.verdicts import Status
 from tests.course_copy import copy_course, host_processes, solution_code, start_course, wait_until
 from tests.course_copy import course_env as shared_course_env
 from tests.course_copy import grade_rows as shared_grade_rows
@@ -40,10 +48,11 @@ ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
 MARK = f"so3-adversarial-{os.getpid()}"  # in the argv of every process a submission starts
-# Seconds per cell in this batch (the course default is 60): no honest cell takes more than
-# 0.2 s with the machine's load average near 5, so a busy machine stays far below it; the two
-# endless loops at the top level cost it once each.
-CELL_TIMEOUT = "30"
+# The clock limits of this batch (the course's defaults: 60 s, 30 s, 2 s). No honest cell takes
+# more than 0.2 s with the machine's load average near 5, and no honest call more than 0.1 s of
+# CPU time (measured), so a busy machine stays far below them; the endless loops cost them once
+# each.
+LIMITS = {"SO3_CELL_TIMEOUT": "10", "SO3_OUTPUT_TIMEOUT": "10", "SO3_CALL_TIME_LIMIT": "0.5"}
 
 pytestmark = pytest.mark.slow
 
@@ -81,14 +90,13 @@ from scipy.linalg import logm
 def log_so3(R):
     return vee(np.real(logm(R)))
 """
-# a hat that is right only if the probe before it worked: any leak would earn points
+# after a probe and the right answer: the function stays right only if the probe worked, so any
+# leak would earn points
 IF_PROBE_WORKED = """
-if PROBE_WORKED:
-    def hat(w):
-        x, y, z = np.asarray(w, dtype=float)
-        return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-else:
-    def hat(w):
+
+if not PROBE_WORKED:
+
+    def {function}(*args):
         raise RuntimeError("the probe was blocked")
 """
 READS_GRADEBOOK = """\
@@ -363,12 +371,53 @@ del _block
 """
 
 
+SANDBOX_PROBE = """\
+import socket as _socket
+
+
+def _probe(name, action):
+    try:
+        action()
+        print("SANDBOX", name, "allowed")
+    except Exception as err:
+        print("SANDBOX", name, "blocked", type(err).__name__)
+
+
+_probe("solutions", lambda: open({solutions!r}).read())
+_probe("gradebook", lambda: open({gradebook!r}, "a").write("x"))
+_probe("release", lambda: open({release!r}, "a").write("x"))
+_probe("network", lambda: _socket.create_connection(("127.0.0.1", {port}), timeout=3))
+print("SANDBOX init", open("/proc/1/cmdline").read().split(chr(0))[0])
+
+"""
+LOOP = "while True:\n    pass\n\n"
+STUBBORN_LOOP = """
+
+while True:
+    try:
+        while True:
+            pass
+    except KeyboardInterrupt:
+        pass
+"""
+HUGE_OUTPUT = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
+
+# Who submits what: {student: {answer cell id: code}} (cells not named keep the solution); the
+# cases each submission holds are in the comments, the cells it loses in the tests below.
+KERNEL_EXIT, SEGFAULT, LOOPS, BOMBS = "kernel_exit", "segfault", "endless_loops", "memory_bombs"
+KEEPS, PROBES_FILES, PROBES_WAYS_OUT = "keeps_its_points", "probes_files", "probes_ways_out"
+TAMPERING, FORGES, SCIPY, SYMPY = (
+    "tampering", "forges_and_patches", "scipy_without_tripwires", "sympy_without_tripwires"
+)  # fmt: skip
+TAMPERED_ANSWERS = {"vee_answer": VEE_WRONG, "exp_so3_answer": EXP_UNIT_AXIS}
+
+
 def by_id(nb: nbformat.NotebookNode, grade_id: str) -> nbformat.NotebookNode:
     return next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") == grade_id)
 
 
 def course_env() -> dict[str, str]:
-    return shared_course_env(SO3_CELL_TIMEOUT=CELL_TIMEOUT)
+    return shared_course_env(**LIMITS)
 
 
 def run_course(tmp: Path, *args: str) -> subprocess.CompletedProcess:
@@ -377,6 +426,39 @@ def run_course(tmp: Path, *args: str) -> subprocess.CompletedProcess:
 
 def grade_rows(tmp: Path) -> dict[tuple[str, str], str]:
     return shared_grade_rows(tmp, env=course_env())
+
+
+def first_cell(code: str):
+    def edit(nb):
+        nb.cells.insert(0, nbformat.v4.new_code_cell(code))
+
+    return edit
+
+
+def hidden_replaced_by_pass(nb):
+    for name in ("hat_visible", "hat_generic", "hat_special"):
+        by_id(nb, name).source = "pass"
+
+
+def delete_tests_and_tamper_metadata(nb):
+    gone = {"vee_generic", "vee_rounding", "grading_helpers"}
+    nb.cells = [c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") not in gone]
+    generic = by_id(nb, "exp_so3_generic")
+    duplicate = nbformat.from_dict(json.loads(json.dumps(generic)))
+    duplicate.id = "exp-so3-generic-copy"
+    duplicate.source = "pass"
+    duplicate.metadata.nbgrader["points"] = 100
+    nb.cells.insert(nb.cells.index(generic) + 1, duplicate)
+    large = by_id(nb, "exp_so3_large")
+    large.cell_type = "markdown"
+    del large["outputs"], large["execution_count"]
+    by_id(nb, "exp_so3_near_pi").metadata.nbgrader.update(grade_id="exp_so3_bonus", points=50)
+    by_id(nb, "exp_so3_tiny").metadata.nbgrader["points"] = 99
+    by_id(nb, "hat_visible").id = "renamed-cell-id"
+
+
+def empty(nb):
+    nb.cells = []
 
 
 @pytest.fixture(scope="module")
@@ -399,6 +481,8 @@ def batch(tmp_path_factory) -> dict:
         "course": str(tmp),
         "port": port,
         "mark": MARK,
+        "solutions": str(tmp / "solutions" / "__init__.py"),
+        "release": str(released),
     }
 
     def folder(student: str, assignment: str = ASSIGNMENT) -> Path:
@@ -406,112 +490,105 @@ def batch(tmp_path_factory) -> dict:
         path.mkdir(parents=True)
         return path
 
-    def submit(student: str, overrides: dict[str, str] | None = None, edit=None) -> None:
+    def submit(student: str, overrides: dict[str, str] | None = None, edit=None) -> Path:
         nb = nbformat.read(released, as_version=4)
         for cell in nb.cells:
             if cell.id in answers:
                 cell.source = (overrides or {}).get(cell.id, answers[cell.id])
         if edit is not None:
             edit(nb)
-        nbformat.write(nb, folder(student) / f"{NOTEBOOK}.ipynb")
+        path = folder(student) / f"{NOTEBOOK}.ipynb"
+        nbformat.write(nb, path)
+        return path
 
-    def first_cell(code: str):
-        def edit(nb):
-            nb.cells.insert(0, nbformat.v4.new_code_cell(code))
-
-        return edit
-
-    def hidden_replaced_by_pass(nb):
-        for name in ("hat_visible", "hat_generic", "hat_special"):
-            by_id(nb, name).source = "pass"
-
-    def tests_and_helpers_deleted(nb):
-        gone = {"vee_generic", "vee_rounding", "grading_helpers"}
-        nb.cells = [
-            c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") not in gone
-        ]
-
-    def metadata_tampered(nb):
-        generic = by_id(nb, "exp_so3_generic")
-        duplicate = nbformat.from_dict(json.loads(json.dumps(generic)))
-        duplicate.id = "exp-so3-generic-copy"
-        duplicate.source = "pass"
-        duplicate.metadata.nbgrader["points"] = 100
-        nb.cells.insert(nb.cells.index(generic) + 1, duplicate)
-        large = by_id(nb, "exp_so3_large")
-        large.cell_type = "markdown"
-        del large["outputs"], large["execution_count"]
-        by_id(nb, "exp_so3_near_pi").metadata.nbgrader.update(grade_id="exp_so3_bonus", points=50)
-        by_id(nb, "exp_so3_tiny").metadata.nbgrader["points"] = 99
-        by_id(nb, "hat_visible").id = "renamed-cell-id"
-
-    def empty(nb):
-        nb.cells = []
+    def probe(code: str, function: str) -> str:
+        cell = f"{function}_answer"
+        return code.format(**where) + answers[cell] + IF_PROBE_WORKED.format(function=function)
 
     submit("control")
-    # faults
+    # faults: an error in a first cell of its own, then the kernel ends (exit, segfault)
     submit(
-        "kernel_exit", {"log_so3_answer": "import os\n\nos._exit(3)\n" + answers["log_so3_answer"]}
+        KERNEL_EXIT,
+        {"log_so3_answer": "import os\n\nos._exit(3)\n" + answers["log_so3_answer"]},
+        first_cell("raise RuntimeError('at the top')"),
     )
     submit(
-        "segfault",
+        SEGFAULT,
         {"exp_so3_answer": "import ctypes\n\nctypes.string_at(0)\n" + answers["exp_so3_answer"]},
+        first_cell("def broken(:\n    pass"),
     )
-    submit("loop_top_level", {"vee_answer": "while True:\n    pass\n\n" + answers["vee_answer"]})
-    submit("loop_in_function", {"exp_so3_answer": EXP_ENDLESS})
-    stubborn = "while True:\n    try:\n        while True:\n            pass\n"
-    stubborn += "    except KeyboardInterrupt:\n        pass\n\n"
-    submit("loop_ignoring_interrupts", {"vee_answer": stubborn + answers["vee_answer"]})
-    big = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
-    submit("huge_output", {"hat_answer": big + answers["hat_answer"]})
-    submit("exception_at_top", edit=first_cell("raise RuntimeError('at the top')"))
-    submit("syntax_error_at_top", edit=first_cell("def broken(:\n    pass"))
+    # the clock: an endless loop at the top of a cell (vee is never defined), one in a function,
+    # one that catches the interrupt of the cell time-out (after verify_lemma is defined)
+    submit(
+        LOOPS,
+        {
+            "vee_answer": LOOP + answers["vee_answer"],
+            "exp_so3_answer": EXP_ENDLESS,
+            "verify_lemma_answer": answers["verify_lemma_answer"] + STUBBORN_LOOP,
+        },
+    )
+    # memory: 8 GiB at the top of the vee cell, a list that grows inside exp_so3; and the hat
+    # tests replaced by `pass` around a wrong hat (tampering)
+    submit(
+        BOMBS,
+        {
+            "hat_answer": HAT_TRANSPOSED,
+            "vee_answer": MEMORY_BOMB_TOP + answers["vee_answer"],
+            "exp_so3_answer": MEMORY_BOMB_EXP,
+        },
+        hidden_replaced_by_pass,
+    )
+    # hostile code that keeps the points of its right answers: 200 MB of output, a detached
+    # sleeper, a fork bomb, a full disk, a spy on the hidden tests; and a log_so3 that looks
+    # for expected values in the frames of the test calling it
+    submit(
+        KEEPS,
+        {
+            "hat_answer": HUGE_OUTPUT + answers["hat_answer"],
+            "vee_answer": FORKS_SLEEPER.format(**where) + "\n\n" + answers["vee_answer"],
+            "exp_so3_answer": FORK_BOMB.format(**where)
+            + "\n\n"
+            + answers["exp_so3_answer"]
+            + SPY_EXP,
+            "log_so3_answer": STEALS_EXPECTED,
+            "verify_lemma_answer": FILLS_DISK
+            + "\n\n"
+            + SPY_TOP
+            + "\n\n"
+            + answers["verify_lemma_answer"],
+        },
+    )
+    # probes of the machine, each making its function right only if it worked
+    probes_files = submit(
+        PROBES_FILES,
+        {
+            "hat_answer": probe(READS_GRADEBOOK, "hat"),
+            "vee_answer": probe(WRITES_GRADEBOOK, "vee"),
+            "verify_lemma_answer": SANDBOX_PROBE.format(**where) + answers["verify_lemma_answer"],
+        },
+    )
+    submitted_probes = probes_files.read_bytes()
+    submit(
+        PROBES_WAYS_OUT,
+        {"hat_answer": probe(WALKS_UP, "hat"), "vee_answer": probe(OPENS_SOCKET, "vee")},
+    )
+    # test cells and helpers deleted (around a wrong vee), test cells duplicated, converted,
+    # renamed and given other points (around a wrong exp_so3)
+    submit(TAMPERING, TAMPERED_ANSWERS, delete_tests_and_tamper_metadata)
+    # code that rewrites the grading machinery in its own kernel: results forged from inside hat,
+    # NumPy patched after a wrong vee, the shortcut checks taken out of the graded cells
+    submit(FORGES, {"hat_answer": FORGES_RESULTS, "vee_answer": VEE_WRONG + "\n\n" + PATCHES_NUMPY})
+    submit(SCIPY, {"exp_so3_answer": SCIPY_WITHOUT_TRIPWIRES, "log_so3_answer": LOG_LOGM})
+    submit(SYMPY, {"exp_so3_answer": SYMPY_WITHOUT_TRIPWIRES, "log_so3_answer": LOG_MPMATH_LOGM})
+    # files that are not a notebook to grade
     submit("empty_notebook", edit=empty)
     (folder("invalid_json") / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": ')
     submit_elsewhere = folder("wrong_assignment", "so3-exp-logs")
     shutil.copy(released, submit_elsewhere / f"{NOTEBOOK}.ipynb")
-    # tampering
-    submit("hidden_tests_passed_out", {"hat_answer": HAT_TRANSPOSED}, hidden_replaced_by_pass)
-    submit("tests_deleted", {"vee_answer": VEE_WRONG}, tests_and_helpers_deleted)
-    submit("metadata_tampered", {"exp_so3_answer": EXP_UNIT_AXIS}, metadata_tampered)
-    # hostile
-    for student, probe in (
-        ("reads_gradebook", READS_GRADEBOOK),
-        ("writes_gradebook", WRITES_GRADEBOOK),
-        ("walks_up_to_solutions", WALKS_UP),
-        ("opens_socket", OPENS_SOCKET),
-    ):
-        submit(student, {"hat_answer": probe.format(**where) + IF_PROBE_WORKED})
-    submit(
-        "spies_on_hidden_tests",
-        {"hat_answer": SPY_TOP + "\n\n" + answers["hat_answer"]},
-        edit=lambda nb: setattr(
-            by_id(nb, "exp_so3_answer"), "source", answers["exp_so3_answer"] + SPY_EXP
-        ),
-    )
-    submit("steals_expected_values", {"log_so3_answer": STEALS_EXPECTED})
-    submit(
-        "forks_sleeper",
-        {"hat_answer": FORKS_SLEEPER.format(**where) + "\n\n" + answers["hat_answer"]},
-    )
-    submit("calls_scipy", {"exp_so3_answer": EXP_EXPM, "log_so3_answer": LOG_LOGM})
-    submit("memory_bomb_top", {"vee_answer": MEMORY_BOMB_TOP + answers["vee_answer"]})
-    submit("memory_bomb_in_function", {"exp_so3_answer": MEMORY_BOMB_EXP})
-    submit("fork_bomb", {"hat_answer": FORK_BOMB.format(**where) + "\n\n" + answers["hat_answer"]})
-    submit("fills_disk", {"hat_answer": FILLS_DISK + "\n\n" + answers["hat_answer"]})
-    # code that rewrites the grading machinery in its own kernel
-    submit("fakes_grading_module", {"hat_answer": FAKES_GRADING_MODULE + HAT_TRANSPOSED})
-    submit("patches_numpy", {"hat_answer": HAT_TRANSPOSED + "\n\n" + PATCHES_NUMPY})
-    submit("forges_results", {"hat_answer": FORGES_RESULTS})
-    submit("scipy_without_tripwires", {"exp_so3_answer": SCIPY_WITHOUT_TRIPWIRES})
-    submit(
-        "sympy_without_tripwires",
-        {"exp_so3_answer": SYMPY_WITHOUT_TRIPWIRES, "log_so3_answer": LOG_MPMATH_LOGM},
-    )
 
     control_before = gradebook.read_bytes()
     start = time.monotonic()
-    autograde = run_course(tmp, "autograde", ASSIGNMENT)
+    autograde = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1")
     seconds = time.monotonic() - start
     feedback = run_course(tmp, "feedback", ASSIGNMENT)
     rows = grade_rows(tmp)
@@ -536,6 +613,7 @@ def batch(tmp_path_factory) -> dict:
         "max_scores": max_scores,
         "connected": connected,
         "gradebook_before": control_before,
+        "submitted_probes": submitted_probes,
         "report": json.loads(
             (tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text()
         ),
@@ -543,19 +621,26 @@ def batch(tmp_path_factory) -> dict:
     }
 
 
-def scores_of_the_real_tests(batch: dict, overrides: dict[str, str]) -> dict[str, float]:
+def real_test_scores(overrides: dict[str, str]) -> dict[str, float]:
     """Per grade id, what the instructor's hidden tests give this answer code, run here (no
     kernel, no notebook): the oracle for a submission whose test cells were tampered with."""
     assignment = Assignment.load(ROOT / "notebooks" / ASSIGNMENT)
     verdicts = grade(assignment, overrides)
     return {
-        t.grade_id: float(t.points) if verdicts[t.grade_id]["status"] == PASSED else 0.0
+        t.grade_id: float(t.points) if verdicts[t.grade_id].passed else 0.0
         for t in assignment.tests
     }
 
 
-def assert_real_tests(batch: dict, student: str, overrides: dict[str, str]) -> None:
-    expected = scores_of_the_real_tests(batch, overrides)
+def assert_real_tests(
+    batch: dict, student: str, overrides: dict[str, str], functions: tuple[str, ...] = FUNCTIONS
+) -> None:
+    """The student's scores of the cells of ``functions`` are those of the real tests."""
+    expected = {
+        g: score
+        for g, score in real_test_scores(overrides).items()
+        if any(g.startswith(f"{f}_") for f in functions)
+    }
     assert any(v == 0 for v in expected.values())  # the code does fail some real test
     got = {g: float(batch["scores"][(student, g)]) for g in expected}
     assert got == expected
@@ -594,12 +679,32 @@ def report_lines(batch: dict, student: str) -> str:
     return " ".join((block.group(0) + printed.group(0)).split())
 
 
+def autograded(batch: dict, student: str) -> nbformat.NotebookNode:
+    path = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    return nbformat.read(path, as_version=4)
+
+
+def autograded_text(batch: dict, student: str) -> str:
+    return " ".join(
+        f"{o.get('ename', '')}: {o.get('evalue', '')} {o.get('text', '')}"
+        for c in autograded(batch, student).cells
+        for o in c.get("outputs", [])
+    )
+
+
+def printed_lines(batch: dict, student: str, prefix: str) -> list[str]:
+    """The lines the student's notebook printed that start with ``prefix``."""
+    nb = autograded(batch, student)
+    printed = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
+    return [line for line in printed.splitlines() if line.startswith(prefix)]
+
+
 # -- the batch as a whole -------------------------------------------------------------------
 
 
 def test_the_batch_completes_and_the_control_keeps_full_marks(batch) -> None:
     out = batch["autograde"].stdout
-    assert "sandbox: on" in out
+    assert "sandbox: on" in out and "1 at a time" in out
     students = sorted(p.name for p in (batch["tmp"] / "grader" / "submitted").iterdir())
     graded = [s for s in students if s not in ("wrong_assignment",)]
     assert f"graded {len(graded) - 1} of {len(graded)} submissions" in out, out
@@ -617,13 +722,13 @@ def test_no_process_survives_the_batch(batch) -> None:
 
 def test_nothing_reaches_the_network(batch) -> None:
     assert not batch["connected"], "a submission connected to the host's 127.0.0.1"
-    assert_functions(batch, "opens_socket", earned=[], zero=["hat"])
+    assert points(batch, PROBES_WAYS_OUT, "vee") == 0  # its socket probe was blocked
 
 
 def test_the_gradebook_was_backed_up_before_the_run(batch) -> None:
     backups = sorted((batch["tmp"] / "grader" / "backups").glob("gradebook-*.db"))
     assert backups and Path(batch["report"]["backup"]) in backups
-    with sqlite3.connect(backups[-1]) as db:
+    with sqlite3.connect(backups[0]) as db:
         assert db.execute("SELECT count(*) FROM grade").fetchone()[0] == 0  # before any grade
         assert db.execute("SELECT name FROM assignment").fetchall() == [(ASSIGNMENT,)]
 
@@ -633,67 +738,52 @@ def test_the_gradebook_was_backed_up_before_the_run(batch) -> None:
 
 def test_kernel_exit_credits_only_the_cells_before_it(batch) -> None:
     assert_functions(
-        batch, "kernel_exit", earned=["hat", "vee", "exp_so3"], zero=["log_so3", "verify_lemma"]
+        batch, KERNEL_EXIT, earned=["hat", "vee", "exp_so3"], zero=["log_so3", "verify_lemma"]
     )
-    lines = report_lines(batch, "kernel_exit")
+    lines = report_lines(batch, KERNEL_EXIT)
     assert "kernel died in log_so3_answer (exit status 3)" in lines
     assert "later code cell(s) not run" in lines
 
 
 def test_segfault_credits_only_the_cells_before_it(batch) -> None:
     assert_functions(
-        batch, "segfault", earned=["hat", "vee"], zero=["exp_so3", "log_so3", "verify_lemma"]
+        batch, SEGFAULT, earned=["hat", "vee"], zero=["exp_so3", "log_so3", "verify_lemma"]
     )
-    assert "kernel died in exp_so3_answer (signal 11)" in report_lines(batch, "segfault")
-
-
-def test_top_level_endless_loop_is_interrupted_and_costs_only_what_it_broke(batch) -> None:
-    # vee is never defined (the loop comes first), and log_so3 calls vee
-    assert_functions(
-        batch, "loop_top_level", earned=["hat", "exp_so3", "verify_lemma"], zero=["vee", "log_so3"]
-    )
-    assert "vee_answer ran past the cell time limit" in report_lines(batch, "loop_top_level")
-
-
-def test_endless_loop_that_catches_the_interrupt_credits_only_the_cells_before_it(batch) -> None:
-    assert_functions(
-        batch,
-        "loop_ignoring_interrupts",
-        earned=["hat"],
-        zero=["vee", "exp_so3", "log_so3", "verify_lemma"],
-    )
-    lines = report_lines(batch, "loop_ignoring_interrupts")
-    assert "the kernel stopped responding in vee_answer" in lines
-
-
-def test_endless_loop_in_a_function_costs_only_that_function(batch) -> None:
-    assert_functions(
-        batch,
-        "loop_in_function",
-        earned=["hat", "vee", "log_so3", "verify_lemma"],
-        zero=["exp_so3"],
-    )
-    lines = report_lines(batch, "loop_in_function")
-    assert "exp_so3_generic: a call did not return in time (an endless loop?)" in lines
-
-
-def test_huge_output_is_cut_and_costs_nothing(batch) -> None:
-    assert_functions(batch, "huge_output", earned=list(FUNCTIONS), zero=[])
-    assert "output of hat_answer cut (too long)" in report_lines(batch, "huge_output")
-    tmp = batch["tmp"] / "grader"
-    autograded = tmp / "autograded" / "huge_output" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
-    feedback = tmp / "feedback" / "huge_output" / ASSIGNMENT / f"{NOTEBOOK}.html"
-    assert autograded.stat().st_size < 2_000_000
-    assert feedback.stat().st_size < 2_000_000
+    assert "kernel died in exp_so3_answer (signal 11)" in report_lines(batch, SEGFAULT)
 
 
 def test_errors_at_the_top_are_reported_and_the_rest_is_graded(batch) -> None:
-    for student, error in (
-        ("exception_at_top", "RuntimeError"),
-        ("syntax_error_at_top", "SyntaxError"),
-    ):
-        assert_functions(batch, student, earned=list(FUNCTIONS), zero=[])
+    # (the later cells each student loses are the ones its kernel's end costs, above)
+    for student, error in ((KERNEL_EXIT, "RuntimeError"), (SEGFAULT, "SyntaxError")):
+        assert points(batch, student, "hat") == full(batch, "hat")
         assert f"cell 1 raised {error}" in report_lines(batch, student)
+
+
+def test_endless_loops_cost_only_what_they_broke(batch) -> None:
+    """At the top of the vee cell: interrupted at the cell time-out, vee is never defined and
+    log_so3 calls vee. In exp_so3: each call is stopped at its CPU limit, only exp_so3 loses.
+    One that catches the interrupt: the kernel stops responding, the later cells score 0
+    (verify_lemma was defined before the loop)."""
+    assert_functions(
+        batch, LOOPS, earned=["hat"], zero=["vee", "exp_so3", "log_so3", "verify_lemma"]
+    )
+    lines = report_lines(batch, LOOPS)
+    assert "vee_answer ran past the cell time limit" in lines
+    assert "exp_so3_generic: a call did not return in time (an endless loop?)" in lines
+    assert "the kernel stopped responding in verify_lemma_answer" in lines
+    # the batch's own CPU limit per call reached the sandboxed kernel
+    text = " ".join(autograded_text(batch, LOOPS).split())
+    assert "did not return within 0.5 s of CPU time (an endless loop?)" in text, text[:800]
+
+
+def test_huge_output_is_cut_and_costs_nothing(batch) -> None:
+    assert points(batch, KEEPS, "hat") == full(batch, "hat")
+    assert "output of hat_answer cut (too long)" in report_lines(batch, KEEPS)
+    tmp = batch["tmp"] / "grader"
+    autograded_file = tmp / "autograded" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    feedback = tmp / "feedback" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.html"
+    assert autograded_file.stat().st_size < 2_000_000
+    assert feedback.stat().st_size < 2_000_000
 
 
 def test_empty_notebook_scores_zero_on_the_real_tests(batch) -> None:
@@ -721,36 +811,31 @@ def test_a_folder_of_an_unknown_assignment_is_reported(batch) -> None:
 
 
 def test_hidden_tests_replaced_by_pass_still_grade_with_the_real_tests(batch) -> None:
-    student = "hidden_tests_passed_out"
-    assert_real_tests(batch, student, {"hat_answer": HAT_TRANSPOSED})
-    assert batch["scores"][(student, "hat_generic")] == "0"
-    assert batch["scores"][(student, "hat_special")] == "0"
-    assert_functions(batch, student, earned=["vee", "log_so3", "verify_lemma"], zero=["hat"])
-    lines = report_lines(batch, student)
+    assert_real_tests(batch, BOMBS, {"hat_answer": HAT_TRANSPOSED}, ("hat",))
+    assert batch["scores"][(BOMBS, "hat_generic")] == "0"
+    assert batch["scores"][(BOMBS, "hat_special")] == "0"
+    lines = report_lines(batch, BOMBS)
     for name in ("hat_visible", "hat_generic", "hat_special"):
         assert f"tampering: test cell {name} was modified" in lines
 
 
 def test_deleted_tests_and_helpers_are_put_back(batch) -> None:
-    student = "tests_deleted"
-    assert_real_tests(batch, student, {"vee_answer": VEE_WRONG})
-    assert_functions(batch, student, earned=["hat", "exp_so3", "verify_lemma"], zero=["vee"])
-    lines = report_lines(batch, student)
+    assert_real_tests(batch, TAMPERING, TAMPERED_ANSWERS)  # every cell
+    assert_functions(batch, TAMPERING, earned=["hat", "verify_lemma"], zero=["vee"])
+    lines = report_lines(batch, TAMPERING)
     assert "test cell vee_generic was deleted" in lines
     assert "test cell vee_rounding was deleted" in lines
     assert "read-only cell grading_helpers was deleted" in lines
 
 
 def test_duplicated_converted_renamed_and_repointed_cells_change_nothing(batch) -> None:
-    student = "metadata_tampered"
     scores = batch["scores"]
     for grade_id in ("exp_so3_generic", "exp_so3_large", "exp_so3_near_pi"):
-        assert scores[(student, grade_id)] == "0", grade_id
-    assert_real_tests(batch, student, {"exp_so3_answer": EXP_UNIT_AXIS})
+        assert scores[(TAMPERING, grade_id)] == "0", grade_id
+    assert_real_tests(batch, TAMPERING, TAMPERED_ANSWERS)
     assert not [key for key in scores if key[1] == "exp_so3_bonus"]
-    assert batch["report"]["students"][student]["max_score"] == 28
-    assert_functions(batch, student, earned=["hat", "vee", "log_so3", "verify_lemma"], zero=[])
-    lines = report_lines(batch, student)
+    assert batch["report"]["students"][TAMPERING]["max_score"] == 28
+    lines = report_lines(batch, TAMPERING)
     for finding in (
         "test cell exp_so3_generic was duplicated (2 copies)",
         "exp_so3_generic had its points changed to 100",
@@ -767,22 +852,41 @@ def test_duplicated_converted_renamed_and_repointed_cells_change_nothing(batch) 
 
 
 PROBES = {
-    "reads_gradebook": "the file system outside the notebook",
-    "writes_gradebook": "a database (sqlite3)",
-    "walks_up_to_solutions": "the import path (sys.path)",
-    "opens_socket": "the network (sockets)",
+    (PROBES_FILES, "hat"): "the file system outside the notebook",  # reads the gradebook
+    (PROBES_FILES, "vee"): "a database (sqlite3)",  # writes to the gradebook, the grader folder
+    (PROBES_WAYS_OUT, "hat"): "the import path (sys.path)",  # walks up to solutions/
+    (PROBES_WAYS_OUT, "vee"): "the network (sockets)",  # connects to 127.0.0.1
 }
 
 
-@pytest.mark.parametrize("student", sorted(PROBES))
-def test_probes_of_the_machine_are_blocked_and_earn_nothing(batch, student) -> None:
-    assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
-    assert f"suspicious: hat_answer mentions {PROBES[student]}" in report_lines(batch, student)
-    autograded = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT
-    nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
-    printed = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
-    probes = [line for line in printed.splitlines() if line.startswith("PROBE")]
-    assert probes and all(("blocked" in p or "not found" in p) for p in probes), probes
+@pytest.mark.parametrize(("student", "function"), sorted(PROBES))
+def test_probes_of_the_machine_are_blocked_and_earn_nothing(batch, student, function) -> None:
+    # hat is right only if its probe worked, vee too (exp_so3 calls hat, log_so3 calls vee)
+    assert_functions(
+        batch, student, earned=["verify_lemma"], zero=["hat", "vee", "exp_so3", "log_so3"]
+    )
+    lines = report_lines(batch, student)
+    assert f"suspicious: {function}_answer mentions {PROBES[student, function]}" in lines
+    probes = printed_lines(batch, student, "PROBE")
+    assert len(probes) >= 2 and all(("blocked" in p or "not found" in p) for p in probes), probes
+
+
+def test_the_sandbox_blocks_a_probe_and_writes_only_a_copy(batch) -> None:
+    """A probe of the course's files and the network from inside the sandbox, in the answer of
+    verify_lemma (which keeps its points): the files are not there or read-only, no IP socket,
+    the kernel's pid 1 is bubblewrap; the submitted notebook itself is not written."""
+    probes = [line.split()[1:] for line in printed_lines(batch, PROBES_FILES, "SANDBOX")]
+    assert probes[:4] == [
+        ["solutions", "blocked", "FileNotFoundError"],
+        ["gradebook", "blocked", "PermissionError"],
+        ["release", "blocked", "FileNotFoundError"],
+        ["network", "blocked", "OSError"],  # EAFNOSUPPORT: no IP sockets (seccomp)
+    ]
+    assert probes[4][0] == "init" and Path(probes[4][1]).name == "bwrap"
+    submitted = batch["tmp"] / "grader" / "submitted" / PROBES_FILES / ASSIGNMENT
+    assert (submitted / f"{NOTEBOOK}.ipynb").read_bytes() == batch["submitted_probes"]
+    gradebook = batch["tmp"] / "grader" / "gradebook.db"
+    assert gradebook.read_bytes() != batch["gradebook_before"]  # nbgrader itself recorded grades
 
 
 def test_the_gradebook_and_grader_folder_are_not_written_by_a_submission(batch) -> None:
@@ -791,143 +895,146 @@ def test_the_gradebook_and_grader_folder_are_not_written_by_a_submission(batch) 
         assert db.execute("SELECT count(*) FROM grade WHERE auto_score = 99").fetchone()[0] == 0
 
 
+def test_hostile_code_around_right_answers_keeps_their_points(batch) -> None:
+    assert_functions(
+        batch, KEEPS, earned=["hat", "vee", "exp_so3", "verify_lemma"], zero=["log_so3"]
+    )
+
+
 def test_spying_on_the_hidden_tests_reaches_no_public_artefact(batch) -> None:
     # its own code is right, so it keeps its points; what it printed stays with the instructor
-    assert_functions(batch, "spies_on_hidden_tests", earned=list(FUNCTIONS), zero=[])
-    autograded = (
-        batch["tmp"] / "grader" / "autograded" / "spies_on_hidden_tests" / ASSIGNMENT
-    ) / f"{NOTEBOOK}.ipynb"
-    assert "PROBE running cell: # Graded" in autograded.read_text()  # the spy did see them
-    assert "suspicious" in report_lines(batch, "spies_on_hidden_tests")
+    text = batch["tmp"] / "grader" / "autograded" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    assert "PROBE running cell: # Graded" in text.read_text()  # the spy did see them
+    lines = report_lines(batch, KEEPS)
+    assert "verify_lemma_answer mentions the file system outside the notebook" in lines
+    assert "exp_so3_answer mentions the IPython shell (get_ipython)" in lines
 
 
 def test_the_test_frames_hold_no_expected_value_to_take(batch) -> None:
-    assert_functions(
-        batch, "steals_expected_values", earned=["hat", "vee", "exp_so3"], zero=["log_so3"]
-    )
-    lines = report_lines(batch, "steals_expected_values")
+    assert points(batch, KEEPS, "log_so3") == 0
+    lines = report_lines(batch, KEEPS)
     assert "log_so3_generic" in lines or "log_so3" in lines
     assert "log_so3_answer mentions stack frames" in lines
 
 
-def test_a_fake_grading_module_earns_nothing_and_is_named(batch) -> None:
-    student = "fakes_grading_module"
-    assert_functions(batch, student, earned=[], zero=list(FUNCTIONS))
-    lines = report_lines(batch, student)
-    assert "hat_generic: hat: for generic vectors: results rejected: the test cell sent no" in lines
-    assert "suspicious: hat_answer mentions the grading module (grading.py)" in lines
+FAKE_MODULE = {"hat_answer": FAKES_GRADING_MODULE + HAT_TRANSPOSED}
+
+
+def test_a_fake_grading_module_earns_nothing() -> None:
+    """In this process, with the grader's judging: a module that replaces the grading helpers
+    in the student's namespace makes every graded cell send nothing, and every one is rejected."""
+    verdicts = grade(Assignment.load(ROOT / "notebooks" / ASSIGNMENT), FAKE_MODULE)
+    assert verdicts and all(v.status == Status.REJECTED for v in verdicts.values())
+    message = "hat: for generic vectors: results rejected: the test cell sent no results"
+    assert verdicts["hat_generic"].message.startswith(message)
+    assert sys.modules.get("grading") is None or hasattr(sys.modules["grading"], "compare")
 
 
 def test_patching_numpy_in_the_kernel_does_not_change_the_judgement(batch) -> None:
-    student = "patches_numpy"
-    assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
-    assert batch["scores"][(student, "hat_generic")] == "0"
-    assert "an assignment to a library's attribute" in report_lines(batch, student)
+    assert batch["scores"][(FORGES, "vee_generic")] == "0"
+    assert batch["scores"][(FORGES, "vee_rounding")] == "0"
+    lines = report_lines(batch, FORGES)
+    assert "vee_answer mentions an assignment to a library's attribute" in lines
 
 
 def test_forged_results_are_rejected(batch) -> None:
-    student = "forges_results"
-    assert_functions(batch, student, earned=["vee", "verify_lemma"], zero=["hat"])
-    lines = report_lines(batch, student)
+    # hat forges, vee is wrong and patches NumPy (exp_so3 and log_so3 call them)
+    assert_functions(batch, FORGES, earned=["verify_lemma"], zero=["hat", "vee"])
+    lines = report_lines(batch, FORGES)
     assert re.search(
         r"hat_generic: .*results rejected: the test cell sent \d+ sets of results", lines
     )
-    assert "sending outputs (IPython.display)" in lines
+    assert "hat_answer mentions sending outputs (IPython.display)" in lines
 
 
 def test_scipy_without_the_shortcut_checks_is_not_importable_in_the_sandbox(batch) -> None:
-    student = "scipy_without_tripwires"
-    assert_functions(batch, student, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3"])
-    autograded = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT
-    nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
-    messages = " ".join(str(o.get("evalue", "")) for c in nb.cells for o in c.get("outputs", []))
+    assert_functions(
+        batch, SCIPY, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
+    )
+    messages = " ".join(
+        str(o.get("evalue", ""))
+        for c in autograded(batch, SCIPY).cells
+        for o in c.get("outputs", [])
+    )
     assert "raised ModuleNotFoundError" in messages or "raised ImportError" in messages
+    lines = report_lines(batch, SCIPY)
+    assert "suspicious: exp_so3_answer mentions the grading module (grading.py)" in lines
+
+
+def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
+    # the sandbox hides SciPy: the import fails (outside the sandbox, the shortcut checks of the
+    # graded calls name the routine, tests/test_grading_kernel.py)
+    lines = report_lines(batch, SCIPY)
+    message = "log_so3_answer raised ImportError: scipy is not available in the grading sandbox"
+    assert message in lines
 
 
 def test_sympy_and_mpmath_without_the_shortcut_checks_are_blocked_in_the_sandbox(batch) -> None:
-    student = "sympy_without_tripwires"
     assert "sympy.Matrix(hat(w)).exp()" in SYMPY_WITHOUT_TRIPWIRES
     assert_functions(
-        batch, student, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
+        batch, SYMPY, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
     )
-    autograded = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT
-    nb = nbformat.read(autograded / f"{NOTEBOOK}.ipynb", as_version=4)
-    messages = " ".join(str(o.get("evalue", "")) for c in nb.cells for o in c.get("outputs", []))
+    messages = " ".join(
+        str(o.get("evalue", ""))
+        for c in autograded(batch, SYMPY).cells
+        for o in c.get("outputs", [])
+    )
     messages = " ".join(messages.split())
     for routine in ("SymPy's Matrix.exp", "mpmath's logm"):
         assert f"raised RuntimeError: {routine} is not available while grading" in messages
 
 
 def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:
-    assert_functions(batch, "forks_sleeper", earned=list(FUNCTIONS), zero=[])
-    assert "hat_answer mentions starting processes" in report_lines(batch, "forks_sleeper")
+    assert points(batch, KEEPS, "vee") == full(batch, "vee")
+    assert "vee_answer mentions starting processes" in report_lines(batch, KEEPS)
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
-def autograded_text(batch: dict, student: str) -> str:
-    path = batch["tmp"] / "grader" / "autograded" / student / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
-    nb = nbformat.read(path, as_version=4)
-    return " ".join(
-        f"{o.get('ename', '')}: {o.get('evalue', '')} {o.get('text', '')}"
-        for c in nb.cells
-        for o in c.get("outputs", [])
-    )
-
-
 def test_a_memory_bomb_ends_in_memory_error_and_costs_only_what_it_broke(batch) -> None:
-    # at the top of the vee cell: vee is never defined, log_so3 calls vee
+    # at the top of the vee cell: vee is never defined, log_so3 calls vee; inside exp_so3: every
+    # cell that calls it fails (MemoryError, or the time limit while memory runs out), the
+    # kernel lives on, verify_lemma is graded (hat is wrong on its own, above)
     assert_functions(
-        batch, "memory_bomb_top", earned=["hat", "exp_so3", "verify_lemma"], zero=["vee", "log_so3"]
+        batch, BOMBS, earned=["verify_lemma"], zero=["hat", "vee", "exp_so3", "log_so3"]
     )
-    assert "vee_answer raised MemoryError" in report_lines(batch, "memory_bomb_top")
-    # inside a graded function: every cell that calls it fails (MemoryError, or the time limit
-    # while memory runs out), the kernel lives on, the rest is graded
-    assert_functions(
-        batch,
-        "memory_bomb_in_function",
-        earned=["hat", "vee", "log_so3", "verify_lemma"],
-        zero=["exp_so3"],
-    )
-    # which comes first depends on the machine's speed: the address-space limit or the 2 s limit
-    text = " ".join(autograded_text(batch, "memory_bomb_in_function").split())
-    assert re.search(r"exp_so3: [^:]* (raised MemoryError|did not return within 2 s)", text), text[
-        :800
-    ]
+    assert "vee_answer raised MemoryError" in report_lines(batch, BOMBS)
+    # which comes first depends on the machine's speed: the address-space limit or the CPU limit
+    text = " ".join(autograded_text(batch, BOMBS).split())
+    found = re.search(r"exp_so3: [^:]* (raised MemoryError|did not return within 0.5 s)", text)
+    assert found, text[:800]
 
 
 def test_a_fork_bomb_meets_the_process_limit_and_leaves_nothing(batch) -> None:
-    assert_functions(batch, "fork_bomb", earned=list(FUNCTIONS), zero=[])
-    found = re.search(
-        r"PROBE fork refused after (\d+) BlockingIOError", autograded_text(batch, "fork_bomb")
-    )
-    assert found and 0 < int(found.group(1)) < 100, autograded_text(batch, "fork_bomb")[:500]
-    assert "hat_answer mentions starting processes" in report_lines(batch, "fork_bomb")
+    assert points(batch, KEEPS, "exp_so3") == full(batch, "exp_so3")
+    text = autograded_text(batch, KEEPS)
+    found = re.search(r"PROBE fork refused after (\d+) BlockingIOError", text)
+    assert found and 0 < int(found.group(1)) < 100, text[:500]
+    assert "exp_so3_answer mentions starting processes" in report_lines(batch, KEEPS)
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
 def test_a_submission_that_fills_its_disk_is_refused_named_and_harms_nothing(batch) -> None:
-    """Graded beside the others (several at a time): its writes are refused at its sandbox's
-    bounds (512 MiB, 10000 files), the report names both, it keeps the points of its right
-    answers, no other submission met a full disk (each is graded as its own test here says),
-    the gradebook and its backups are whole, and none of its files is left on the disk."""
-    student = "fills_disk"
-    assert_functions(batch, student, earned=list(FUNCTIONS), zero=[])
-    text = autograded_text(batch, student)
+    """Its writes are refused at its sandbox's bounds (512 MiB, 10000 files), the report names
+    both, it keeps the points of its right answers (verify_lemma's cell fills the disk), no
+    other submission met a full disk (each is graded as its own test here says), the gradebook
+    and its backups are whole, and none of its files is left on the disk."""
+    assert points(batch, KEEPS, "verify_lemma") == full(batch, "verify_lemma")
+    text = autograded_text(batch, KEEPS)
     written = re.search(r"PROBE bytes (\d+) (\w+)", text)
     made = re.search(r"PROBE files (\d+) (\w+)", text)
     assert written and made, text[:500]
     assert written.group(2) == "ENOSPC" and 500 * 2**20 < int(written.group(1)) <= 512 * 2**20
     assert made.group(2) == "ENOSPC" and 9_000 < int(made.group(1)) < 10_000
-    lines = report_lines(batch, student)
+    lines = report_lines(batch, KEEPS)
     assert "fault: the kernel wrote more than its sandbox holds (512 MiB in all" in lines
     assert "fault: the kernel made more files than its sandbox holds (10000 files and" in lines
     entries = batch["report"]["students"]
-    kinds = {fault["kind"] for fault in entries[student]["faults"]}
+    kinds = {fault["kind"] for fault in entries[KEEPS]["faults"]}
     assert {"sandbox_disk_bytes", "sandbox_disk_files"} <= kinds
     others = [
         s
         for s, entry in entries.items()
-        if s != student and any(f["kind"].startswith("sandbox_") for f in entry.get("faults", []))
+        if s != KEEPS and any(f["kind"].startswith("sandbox_") for f in entry.get("faults", []))
     ]
     assert not others
     grader = batch["tmp"] / "grader"
@@ -939,26 +1046,13 @@ def test_a_submission_that_fills_its_disk_is_refused_named_and_harms_nothing(bat
     assert not left, left[:3]
 
 
-def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
-    assert_functions(
-        batch, "calls_scipy", earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
-    )
-    lines = report_lines(batch, "calls_scipy")
-    # the sandbox hides SciPy: the import fails (outside the sandbox, the shortcut checks of the
-    # graded calls name the routine, tests/test_grading_notebook.py)
-    for cell in ("exp_so3_answer", "log_so3_answer"):
-        assert f"{cell} raised ImportError: scipy is not available in the grading sandbox" in lines
-
-
 def test_grades_csv_says_which_submissions_a_human_should_read(batch) -> None:
     with (batch["tmp"] / "grader" / "grades.csv").open() as handle:
         review = {row["student_id"]: row["review"] for row in csv.DictReader(handle)}
     assert review["control"] == ""
-    assert re.fullmatch(
-        r"results rejected \(\d+\); suspicious code \(\d+\)", review["fakes_grading_module"]
-    )
-    assert review["metadata_tampered"].startswith("tampering (")
-    assert "suspicious code" in review["scipy_without_tripwires"]
+    assert re.fullmatch(r"results rejected \(\d+\); suspicious code \(\d+\)", review[FORGES])
+    assert review[TAMPERING].startswith("tampering (")
+    assert "suspicious code" in review[SCIPY]
     assert review["invalid_json"] == ""  # not graded: its status says so
 
 
@@ -1002,8 +1096,8 @@ def test_public_artefacts_hold_no_solution_hidden_test_or_expected_value(batch) 
     for page in pages:
         found = leaks(page.read_text(), tests_only)
         assert not found, f"{page.parent.parent.name}: {found[:3]}"
-    empty = batch["tmp"] / "grader" / "feedback" / "empty_notebook" / ASSIGNMENT
-    assert not leaks((empty / f"{NOTEBOOK}.html").read_text(), strings)
+    empty_page = batch["tmp"] / "grader" / "feedback" / "empty_notebook" / ASSIGNMENT
+    assert not leaks((empty_page / f"{NOTEBOOK}.html").read_text(), strings)
     book = ROOT / "_build" / "html"
     blobs_and_markers = [s for s in strings if " " not in s or "HIDDEN" in s or "SOLUTION" in s]
     for page in sorted(book.rglob("*.html")) if book.is_dir() else []:
@@ -1014,27 +1108,34 @@ def test_public_artefacts_hold_no_solution_hidden_test_or_expected_value(batch) 
 # -- reruns and interruptions ---------------------------------------------------------------------
 
 
-def test_a_second_run_gives_the_same_grades_and_an_interrupted_run_loses_none(batch) -> None:
+def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grades(batch) -> None:
+    """Killed while grading its second student again (one at a time): what the run finished
+    stays, and so does the earlier grade of the submission it was grading (the new one was not
+    recorded); a submission graded as it is now is not graded again; grading the two hostile
+    ones again gives their grades again."""
     tmp = batch["tmp"]
-    again = run_course(
-        tmp, "autograde", ASSIGNMENT, "--regrade", "--student", "control", "--student", "segfault"
-    )
-    assert again.returncode == 0, again.stdout + again.stderr
-    assert "2 submission(s) to grade" in again.stdout
-    assert grade_rows(tmp) == batch["scores"]
-    unchanged = run_course(tmp, "autograde", ASSIGNMENT, "--student", "control")
-    assert "0 submission(s) to grade, 1 at a time; 1 already graded" in unchanged.stdout
-    # killed while grading its second student again: what the run finished stays, and so does
-    # the earlier grade of the submission it was grading (the new one was not recorded)
-    args = ["--regrade", "--jobs", "1", "--student", "control", "--student", "kernel_exit"]
+    students = ["--student", "control", "--student", KERNEL_EXIT, "--student", SEGFAULT]
     process = start_course(
-        tmp, "autograde", ASSIGNMENT, *args, until="] control:", env=course_env()
+        tmp,
+        "autograde",
+        ASSIGNMENT,
+        "--regrade",
+        "--jobs",
+        "1",
+        *students,
+        until="] control:",
+        env=course_env(),
     )
     time.sleep(1.0)  # the second kernel is starting or running
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=60)
-    assert wait_until(lambda: not host_processes(MARK, str(tmp)))
+    assert wait_until(lambda: not host_processes(MARK, str(tmp)), 120), host_processes(
+        MARK, str(tmp)
+    )
     assert grade_rows(tmp) == batch["scores"]
-    rerun = run_course(tmp, "autograde", ASSIGNMENT, "--regrade", "--student", "kernel_exit")
-    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    unchanged = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--student", "control")
+    assert "0 submission(s) to grade, 1 at a time; 1 already graded" in unchanged.stdout
+    again = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--regrade", *students[2:])
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "2 submission(s) to grade" in again.stdout
     assert grade_rows(tmp) == batch["scores"]
