@@ -27,6 +27,7 @@ class Toc:
     """The table of contents of the book under ``root``: its entries in reading order."""
 
     root: Path
+    file_format: str  # "jb-book": parts of chapters, with sections
     docnames: tuple[str, ...]  # "book/intro", "notebooks/derivations/05-logarithm", ...
 
     @property
@@ -65,7 +66,7 @@ def read_toc(root: Path = ROOT) -> Toc:
                     visit(item)
 
     visit(site_map.root.docname)
-    return Toc(root, tuple(ordered))
+    return Toc(root, site_map.file_format, tuple(ordered))
 
 
 def source_files(root: Path, folder: str) -> list[str]:

@@ -109,6 +109,7 @@ def page_source(page: str) -> str:
 def test_toc_lists_every_page_and_derivation_notebook_and_nothing_else() -> None:
     """Every entry of _toc.yml has its file in book/ or notebooks/derivations/, and every page
     or derivation notebook there is in _toc.yml (the build would leave it out silently)."""
+    assert TOC.file_format == "jb-book", TOC.file_format
     assert TOC.root_page.startswith(f"{PAGE_FOLDER}/"), TOC.root_page
     assert len(PAGES) >= 10 and len(DERIVATIONS) >= 5, TOC.docnames  # the parser found them
     problems = toc_problems(ROOT)
