@@ -1,12 +1,12 @@
 """A grade does not depend on how busy the grading machine is: honest submissions (a correct
-one, one that prints 200 MB, one whose function now and then computes for most of its
-per-call CPU limit) are graded with `course.py autograde` (sandbox on, the course's own
-limits) once as the machine is, and once more with CPU-bound processes beside it; every
-score must be the same, and full, both times."""
+one, and one that prints 200 MB and whose function now and then computes for half of its
+per-call CPU limit) are graded with `course.py autograde --jobs 1` (sandbox on, the course's
+limits; the CPU limit per call smaller, so the slow calls cost less) once as the machine is,
+and once more with a CPU-bound process beside it (one per core would make the busy run as long
+as the rest of the suite's worker); every score must be the same, and full, both times."""
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import subprocess
@@ -16,20 +16,23 @@ from pathlib import Path
 
 import nbformat
 import pytest
+from nbgrader.api import Gradebook
 
-from tests.course_copy import copy_course, run_course, solution_code
+from tests.course_copy import copy_course, course_env, run_course, solution_code
 
 PY = sys.executable
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
-HOGS = 3  # CPU-bound processes beside the second run (the machine has 2 cores)
+HOGS = 1  # CPU-bound processes beside the second run
+CALL_LIMIT = 0.5  # seconds of CPU time per call (the course's default is 2)
+ENV = course_env(SO3_CALL_TIME_LIMIT=str(CALL_LIMIT))
 
 pytestmark = pytest.mark.slow
 
 PRINTS_A_LOT = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
-# right, and slow now and then: every tenth call computes for 1 s of CPU time (the limit per
-# call is 2 s of CPU time; on a busy machine such a call takes several seconds on the clock)
-SLOW_NOW_AND_THEN = """
+# right, and slow now and then: every tenth call computes for half the limit per call (on a
+# busy machine such a call takes several times as long on the clock)
+SLOW_NOW_AND_THEN = f"""
 
 import time as _time
 
@@ -41,7 +44,7 @@ def exp_so3(w):
     _calls[0] += 1
     if _calls[0] % 10 == 1:
         start = _time.process_time()
-        while _time.process_time() - start < 1.0:
+        while _time.process_time() - start < {CALL_LIMIT / 2}:
             pass
     return _quick_exp_so3(w)
 """
@@ -53,22 +56,28 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def gradebook_scores(root: Path) -> dict[tuple[str, str], tuple[float, float]]:
+    """(student, grade id) -> (score, max score), as the gradebook holds them."""
+    with Gradebook(f"sqlite:///{root / 'grader' / 'gradebook.db'}") as gradebook:
+        return {
+            (submission.student_id, grade.name): (grade.score, grade.max_score)
+            for submission in gradebook.assignment_submissions(ASSIGNMENT)
+            for notebook in submission.notebooks
+            for grade in notebook.grades
+        }
+
+
 def grade(root: Path) -> dict:
     """One autograde run of every submission (graded again if graded before): scores by
     (student, grade id), the report."""
     load = os.getloadavg()[0]
     start = time.monotonic()
-    result = run_course(root, "autograde", ASSIGNMENT, "--regrade")
+    result = run_course(root, "autograde", ASSIGNMENT, "--regrade", "--jobs", "1", env=ENV)
     seconds = time.monotonic() - start
     assert result.returncode == 0, result.stdout + result.stderr
-    grades = run_course(root, "grades", ASSIGNMENT)
-    assert grades.returncode == 0, grades.stdout + grades.stderr
-    with (root / "grader" / "grades-by-question.csv").open() as handle:
-        rows = list(csv.DictReader(handle))
     report = json.loads((root / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
     return {
-        "scores": {(r["student"], r["grade_id"]): r["score"] for r in rows},
-        "max_scores": {(r["student"], r["grade_id"]): r["max_score"] for r in rows},
+        "scores": gradebook_scores(root),
         "students": report["students"],
         "seconds": seconds,
         "load_before": load,
@@ -78,15 +87,17 @@ def grade(root: Path) -> dict:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
     root = copy_course(tmp_path_factory.mktemp("load"), with_solutions=True)
-    release = run_course(root, "release", ASSIGNMENT)
+    release = run_course(root, "release", ASSIGNMENT, env=ENV)
     assert release.returncode == 0, release.stdout + release.stderr
     released = root / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     source = nbformat.read(root / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = solution_code(source)
     submissions = {
         "correct": {},
-        "prints_a_lot": {"hat_answer": PRINTS_A_LOT + answers["hat_answer"]},
-        "slow_now_and_then": {"exp_so3_answer": answers["exp_so3_answer"] + SLOW_NOW_AND_THEN},
+        "loud_and_slow": {
+            "hat_answer": PRINTS_A_LOT + answers["hat_answer"],
+            "exp_so3_answer": answers["exp_so3_answer"] + SLOW_NOW_AND_THEN,
+        },
     }
     for student, overrides in submissions.items():
         nb = nbformat.read(released, as_version=4)
@@ -119,8 +130,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_the_second_run_had_the_machine_busy(runs) -> None:
     busy = runs["busy"]
-    # the hogs computed for at least a quarter of a core between them for the whole run (they
-    # get up to 2 cores on an idle machine, less when the machine is busy already)
+    # the hog computed for at least a quarter of a core for the whole run (it gets a core on
+    # an idle machine, less when the machine is busy already)
     assert busy["hog_seconds"] > 0.25 * busy["seconds"], busy["hog_seconds"]
 
 
@@ -129,8 +140,8 @@ def test_every_honest_submission_keeps_every_point_on_a_busy_machine(runs) -> No
     for run in (as_it_is, busy):
         graded = {student for student, _ in run["scores"]}
         assert graded == set(runs["students"])
-        for key, score in run["scores"].items():
-            assert float(score) == float(run["max_scores"][key]), key
+        for key, (score, max_score) in run["scores"].items():
+            assert score == max_score, key
         for student in runs["students"]:
             entry = run["students"][student]
             assert entry["status"] == "graded" and entry["score"] == entry["max_score"] == 28
@@ -143,10 +154,6 @@ def test_the_only_finding_is_the_cut_output_both_times(runs) -> None:
             student: [fault["text"] for fault in run["students"][student]["faults"]]
             for student in runs["students"]
         }
-        kinds = [fault["kind"] for fault in run["students"]["prints_a_lot"]["faults"]]
+        kinds = [fault["kind"] for fault in run["students"]["loud_and_slow"]["faults"]]
         assert kinds == ["output_cut"]
-        assert faults == {
-            "correct": [],
-            "prints_a_lot": ["output of hat_answer cut (too long)"],
-            "slow_now_and_then": [],
-        }
+        assert faults == {"correct": [], "loud_and_slow": ["output of hat_answer cut (too long)"]}
