@@ -9,9 +9,11 @@ STAMP      := $(VENV)/.requirements-installed
 ASSIGNMENT ?=
 DEBS       := chromium bubblewrap python3-seccomp postgresql
 JB_FLAGS   := -W -n --keep-going
-# Two workers (the machines have 2 cores); a test module stays on one worker, so its
-# module-scoped fixtures (one autograde batch each) run once.
-PYTEST_FLAGS ?= -n 2 --dist loadfile
+# Two workers (the machines have 2 cores). Each test module is one xdist group (tests/conftest.py),
+# so it stays on one worker and its module-scoped fixtures run once; the modules that read the
+# shared batch (tests/batch.py) are one group, graded once. Groups are handed out in the order
+# conftest.py sorts them (the longest first), not by their number of tests.
+PYTEST_FLAGS ?= -n 2 --dist loadgroup --no-loadscope-reorder
 
 .PHONY: help venv debs book book-clean test check lint release publish collect autograde feedback return-feedback grades report bench clean
 

@@ -1,31 +1,34 @@
-"""The gradebook on a real PostgreSQL server (``SO3_GRADEBOOK_URL``): one small batch graded
-into the default SQLite gradebook and, in a second copy of the course, into a throw-away
-PostgreSQL cluster (tests/postgres.py) gives the same CSV files row by row, and the grades are
-in PostgreSQL's tables. The cluster fixture itself is tested first."""
+"""The gradebook on a real PostgreSQL server (``SO3_GRADEBOOK_URL``): a few submissions of the
+shared batch (tests/batch.py, graded into the default SQLite gradebook), graded again in a copy
+of the course into a throw-away PostgreSQL cluster (tests/postgres.py), give the batch's rows of
+the CSV files row by row, and the grades are in PostgreSQL's tables. The cluster fixture itself
+is tested first."""
 
 from __future__ import annotations
 
 import csv
 import os
+import shutil
 import stat
 import subprocess
 import sys
 from pathlib import Path
 
-import nbformat
 import pytest
 from nbgrader.dbutil import _temp_alembic_ini
 
-from tests.course_copy import copy_course, solution_code, submit
+from tests.assignments import ASSIGNMENTS
+from tests.batch import BATCH_SETTINGS, BROKEN, BUGGY, FULL, Batch
+from tests.course_copy import copy_course, course_env, run_course
 from tests.postgres import SERVER_USER, PostgresMissingError, running_cluster, server_binaries
-from tests.so3_submissions import TEXTBOOK_LOG
 
 PY = sys.executable
-ASSIGNMENT = "so3-exp-log"
-NOTEBOOK = "so3_exp_log"
-STUDENTS = ["blank", "broken_json", "full", "textbook_log"]
+ASSIGNMENT = ASSIGNMENTS[0].name  # one assignment is enough: the gradebook is the same code
+STUDENTS = (BROKEN, BUGGY, FULL)  # graded again into PostgreSQL
+SHARDED = (BROKEN, FULL)  # one submission for each of two grading processes
 
-pytestmark = pytest.mark.slow
+# the shared batch: graded once, by the one worker of the group "batch" (conftest.py)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("batch")]
 
 
 # -- the cluster fixture -------------------------------------------------------------------
@@ -98,33 +101,25 @@ def test_without_postgresql_the_fixture_says_what_to_install(tmp_path: Path) -> 
     assert server_binaries(tmp_path) == tmp_path / "15" / "bin"
 
 
-# -- one batch graded into SQLite and into PostgreSQL --------------------------------------
+# -- a part of the shared batch graded into PostgreSQL -------------------------------------
 
 
-def run(*args: str, cwd: Path, url: str | None) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    env.pop("SO3_GRADEBOOK_URL", None)
-    env.pop("SO3_SANDBOX", None)  # the default: every submission runs in the sandbox
-    if url is not None:
-        env["SO3_GRADEBOOK_URL"] = url
-    return subprocess.run(
-        [PY, *args], cwd=cwd, capture_output=True, text=True, timeout=600, env=env
-    )
+def run(*args: str, cwd: Path, url: str) -> subprocess.CompletedProcess:
+    """``python -m grader.course ARGS`` in ``cwd`` with the gradebook at ``url``."""
+    return run_course(cwd, *args, env=course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS))
 
 
-def submit_batch(course: Path, url: str | None) -> dict:
-    """Copy the course to ``course``, release with gradebook ``url`` and submit the batch."""
-    copy_course(course)
-    runs = {"release": run("-m", "grader.course", "release", ASSIGNMENT, cwd=course, url=url)}
+def copy_part(batch: Batch, course: Path, url: str, students: tuple[str, ...]) -> dict:
+    """A course copy in ``course`` with gradebook ``url``: the first assignment released, and the
+    submissions of ``students`` to it taken from the shared batch."""
+    copy_course(course, assignments=(ASSIGNMENT,))
+    runs = {"release": run("release", ASSIGNMENT, cwd=course, url=url)}
     assert runs["release"].returncode == 0, runs["release"].stderr
-    source = nbformat.read(course / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
-    answers = solution_code(source)
-    submit(course, ASSIGNMENT, NOTEBOOK, "full", answers)
-    submit(course, ASSIGNMENT, NOTEBOOK, "textbook_log", answers, {"log_so3_answer": TEXTBOOK_LOG})
-    submit(course, ASSIGNMENT, NOTEBOOK, "blank", answers, blank=True)
-    broken = course / "grader" / "submitted" / "broken_json" / ASSIGNMENT
-    broken.mkdir(parents=True)
-    (broken / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": "code", "source": ')
+    for student in students:
+        shutil.copytree(
+            batch.root / "grader" / "submitted" / student / ASSIGNMENT,
+            course / "grader" / "submitted" / student / ASSIGNMENT,
+        )
     return runs
 
 
@@ -136,59 +131,53 @@ def read_csvs(course: Path) -> dict[str, list[dict]]:
     return csvs
 
 
-def grade_batch(course: Path, url: str | None, jobs: int) -> dict:
-    """Release, submit the batch, autograde ``jobs`` at a time and export, in ``course`` with
-    gradebook ``url``."""
-    runs = submit_batch(course, url)
-    runs["autograde"] = run(
-        "-m", "grader.course", "autograde", ASSIGNMENT, "--jobs", str(jobs), cwd=course, url=url
-    )
-    runs["grades"] = run("-m", "grader.course", "grades", ASSIGNMENT, cwd=course, url=url)
-    return {"course": course, "runs": runs, **read_csvs(course)}
+def batch_rows(batch: Batch, name: str, students: tuple[str, ...]) -> list[dict]:
+    """The shared batch's rows of CSV file ``name`` for ``students`` and the first assignment."""
+    rows = batch.totals if name == "grades.csv" else batch.by_question
+    key = "student_id" if name == "grades.csv" else "student"
+    return [r for r in rows if r["assignment"] == ASSIGNMENT and r[key] in students]
 
 
 @pytest.fixture(scope="module")
-def batches(tmp_path_factory, postgres_cluster) -> dict:
+def graded(batch, tmp_path_factory, postgres_cluster) -> dict:
+    """STUDENTS of the shared batch graded again, into PostgreSQL, and exported."""
     url = postgres_cluster.create_database("gradebook")
-    return {
-        # one at a time into SQLite, two at a time into PostgreSQL
-        "sqlite": grade_batch(tmp_path_factory.mktemp("sqlite"), None, jobs=1),
-        "postgres": grade_batch(tmp_path_factory.mktemp("postgres"), url, jobs=2),
-        "url": url,
-    }
+    course = tmp_path_factory.mktemp("postgres")
+    runs = copy_part(batch, course, url, STUDENTS)
+    runs["autograde"] = run("autograde", ASSIGNMENT, "--jobs", "1", cwd=course, url=url)
+    runs["grades"] = run("grades", ASSIGNMENT, cwd=course, url=url)
+    return {"course": course, "runs": runs, "url": url, **read_csvs(course)}
 
 
-def test_the_batch_is_graded_alike_on_both(batches) -> None:
-    for kind in ("sqlite", "postgres"):
-        out = batches[kind]["runs"]["autograde"].stdout
-        assert batches[kind]["runs"]["autograde"].returncode == 1, out  # broken_json
-        assert "graded 3 of 4 submissions" in out, out
-        assert batches[kind]["runs"]["grades"].returncode == 0, batches[kind]["runs"]["grades"]
-    totals = {row["student_id"]: row for row in batches["postgres"]["grades.csv"]}
-    assert sorted(totals) == STUDENTS
-    assert totals["full"]["score"] == totals["full"]["max_score"]
-    assert float(totals["full"]["max_score"]) > 0
-    assert 0 < float(totals["textbook_log"]["score"]) < float(totals["full"]["score"])
-    assert float(totals["blank"]["score"]) == 0
-    assert totals["broken_json"]["status"] == "ungraded"
-    assert totals["broken_json"]["score"] == "ungraded"
+def test_the_part_is_graded_into_postgresql_as_in_the_batch(graded) -> None:
+    out = graded["runs"]["autograde"].stdout
+    assert graded["runs"]["autograde"].returncode == 1, out  # broken_json
+    assert f"graded {len(STUDENTS) - 1} of {len(STUDENTS)} submissions" in out, out
+    assert graded["runs"]["grades"].returncode == 0, graded["runs"]["grades"]
+    totals = {row["student_id"]: row for row in graded["grades.csv"]}
+    assert sorted(totals) == sorted(STUDENTS)
+    assert totals[FULL]["score"] == totals[FULL]["max_score"]
+    assert float(totals[FULL]["max_score"]) > 0
+    assert 0 < float(totals[BUGGY]["score"]) < float(totals[FULL]["score"])
+    assert totals[BROKEN]["status"] == "ungraded"
+    assert totals[BROKEN]["score"] == "ungraded"
 
 
 @pytest.mark.parametrize("name", ["grades.csv", "grades-by-question.csv"])
-def test_postgres_gives_the_csv_files_of_sqlite_row_by_row(batches, name: str) -> None:
+def test_postgres_gives_the_csv_files_of_sqlite_row_by_row(batch, graded, name: str) -> None:
     """Every column is compared: no column differs between the two gradebooks (the batch has
     no due date and no timestamp.txt, so those columns are empty in both)."""
-    sqlite, postgres = batches["sqlite"][name], batches["postgres"][name]
-    assert len(postgres) == len(sqlite) > len(STUDENTS) - 1
+    sqlite, postgres = batch_rows(batch, name, STUDENTS), graded[name]
+    assert len(postgres) == len(sqlite) >= len(STUDENTS)
     for row_sqlite, row_postgres in zip(sqlite, postgres, strict=True):
         assert row_postgres == row_sqlite
 
 
-def test_the_grades_are_in_postgresql(batches, postgres_cluster) -> None:
+def test_the_grades_are_in_postgresql(graded, postgres_cluster) -> None:
     """Each total of grades.csv (graded submissions) is the sum of the grade rows in
     PostgreSQL, each score of grades-by-question.csv its own row; the course copy has no SQLite
     gradebook."""
-    course = batches["postgres"]["course"]
+    course = graded["course"]
     assert not (course / "grader" / "gradebook.db").exists()
     totals = postgres_cluster.query(
         "gradebook",
@@ -204,14 +193,14 @@ def test_the_grades_are_in_postgresql(batches, postgres_cluster) -> None:
     )
     csv_totals = {
         row["student_id"]: float(row["score"])
-        for row in batches["postgres"]["grades.csv"]
+        for row in graded["grades.csv"]
         if row["status"] == "graded"
     }
     in_postgres = {student: float(total) for student, total in totals}
     # the notebook nbgrader could not read was not graded to the end: nothing of it recorded
-    assert "broken_json" not in in_postgres
+    assert BROKEN not in in_postgres
     assert in_postgres == csv_totals
-    assert sorted(csv_totals) == ["blank", "full", "textbook_log"]
+    assert sorted(csv_totals) == sorted(s for s in STUDENTS if s != BROKEN)
     cells = postgres_cluster.query(
         "gradebook",
         "SELECT st.id, c.name, coalesce(g.manual_score, g.auto_score, 0)"
@@ -222,19 +211,19 @@ def test_the_grades_are_in_postgresql(batches, postgres_cluster) -> None:
         " JOIN student st ON sa.student_id = st.id",
     )
     in_postgres = {(student, cell): float(score) for student, cell, score in cells}
-    rows = batches["postgres"]["grades-by-question.csv"]
+    rows = graded["grades-by-question.csv"]
     for row in rows:
         if row["status"] != "graded":
-            assert (row["student"], row["score"]) == ("broken_json", "ungraded")
+            assert (row["student"], row["score"]) == (BROKEN, "ungraded")
             assert (row["student"], row["grade_id"]) not in in_postgres  # nothing recorded
-    graded = {
+    scored = {
         (r["student"], r["grade_id"]): float(r["score"]) for r in rows if r["score"] != "ungraded"
     }
-    assert len(graded) == 3 * len(rows) // 4
-    assert graded == in_postgres
+    assert len(scored) == (len(STUDENTS) - 1) * len(rows) // len(STUDENTS)
+    assert scored == in_postgres
 
 
-def test_nbgrader_schema_on_postgresql_is_alembic_head(batches, postgres_cluster) -> None:
+def test_nbgrader_schema_on_postgresql_is_alembic_head(graded, postgres_cluster) -> None:
     """nbgrader made its tables and stamped the alembic revision; alembic itself, run against
     the server, finds the schema at the newest revision of nbgrader's migrations."""
     tables = {
@@ -246,7 +235,7 @@ def test_nbgrader_schema_on_postgresql_is_alembic_head(batches, postgres_cluster
     }
     assert {"alembic_version", "assignment", "student", "grade", "submitted_assignment"} <= tables
     alembic = str(Path(PY).parent / "alembic")
-    with _temp_alembic_ini(batches["url"]) as ini:
+    with _temp_alembic_ini(graded["url"]) as ini:
         heads = subprocess.run([alembic, "-c", ini, "heads"], capture_output=True, text=True)
         current = subprocess.run([alembic, "-c", ini, "current"], capture_output=True, text=True)
     assert current.returncode == 0, current.stderr
@@ -257,13 +246,11 @@ def test_nbgrader_schema_on_postgresql_is_alembic_head(batches, postgres_cluster
     ]
 
 
-def test_autograde_backs_the_postgresql_gradebook_up_with_pg_dump(
-    batches, postgres_cluster
-) -> None:
+def test_autograde_backs_the_postgresql_gradebook_up_with_pg_dump(graded, postgres_cluster) -> None:
     """The dump taken before grading restores into an empty database: the assignment released
     before is there, no submission yet."""
-    out = batches["postgres"]["runs"]["autograde"].stdout
-    backups = sorted((batches["postgres"]["course"] / "grader" / "backups").glob("*.dump"))
+    out = graded["runs"]["autograde"].stdout
+    backups = sorted((graded["course"] / "grader" / "backups").glob("*.dump"))
     assert len(backups) == 1, out
     assert f"gradebook backed up to grader/backups/{backups[0].name}" in out
     postgres_cluster.create_database("restored")
@@ -273,14 +260,15 @@ def test_autograde_backs_the_postgresql_gradebook_up_with_pg_dump(
     assert postgres_cluster.query("restored", "SELECT count(*) FROM grade_cells")[0][0] > 0
 
 
-def _course_on(url: str, folder: Path, monkeypatch: pytest.MonkeyPatch):
+def _course_on(url: str, folder: Path):
     """A Course of this repository with gradebook ``url``, its backups under ``folder``."""
-    from grader import course as course_module
+    from grader.course import Course, load_config
 
-    config = course_module.load_config()
+    config = load_config()
     config.CourseDirectory.db_url = url
-    monkeypatch.setattr(course_module, "GRADER", folder)
-    return course_module.Course(config)
+    course = Course(config)
+    course.grader = folder
+    return course
 
 
 def test_without_pg_dump_or_when_it_fails_the_backup_only_warns(
@@ -288,21 +276,23 @@ def test_without_pg_dump_or_when_it_fails_the_backup_only_warns(
 ) -> None:
     """No backup is no reason to stop grading (autograde prints the warning and grades); the
     newest KEEP_BACKUPS dumps are kept."""
-    course = _course_on(postgres_cluster.url("no_such_database"), tmp_path, monkeypatch)
+    from grader.backups import backup_gradebook
+
+    course = _course_on(postgres_cluster.url("no_such_database"), tmp_path)
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
-    assert course.backup_gradebook() is None
+    assert backup_gradebook(course) is None
     assert "NOT backed up: no pg_dump" in capsys.readouterr().err
     monkeypatch.setenv("PATH", "/usr/bin:/bin")
-    assert course.backup_gradebook() is None
+    assert backup_gradebook(course) is None
     error = capsys.readouterr().err
     assert "NOT backed up: pg_dump failed" in error
     assert "no_such_database" in error
     assert not list((tmp_path / "backups").glob("*.dump"))  # no half-written dump left
     course.coursedir.db_url = postgres_cluster.create_database("kept_backups")
-    dumps = [course.backup_gradebook() for _ in range(3)]
+    dumps = [backup_gradebook(course) for _ in range(3)]
     assert all(dump is not None and dump.stat().st_size > 0 for dump in dumps)
-    monkeypatch.setattr("grader.course.KEEP_BACKUPS", 2)
-    newest = course.backup_gradebook()
+    monkeypatch.setattr("grader.backups.KEEP_BACKUPS", 2)
+    newest = backup_gradebook(course)
     assert sorted((tmp_path / "backups").glob("*.dump")) == [dumps[2], newest]
 
 
@@ -310,20 +300,29 @@ def test_without_pg_dump_or_when_it_fails_the_backup_only_warns(
 
 
 def test_two_grading_processes_share_the_class_on_one_postgresql(
-    batches, postgres_cluster, tmp_path_factory
+    batch, postgres_cluster, tmp_path_factory
 ) -> None:
     """``autograde --shard 1/2`` and ``--shard 2/2`` at the same time (as two machines sharing
     the course folder would), both writing into one PostgreSQL gradebook: each submission is
     graded by exactly one of them, and together they give the CSV files of one process on
-    SQLite, row by row."""
+    SQLite (the shared batch), row by row."""
     url = postgres_cluster.create_database("shards")
     course = tmp_path_factory.mktemp("shards")
-    submit_batch(course, url)
-    env = {**os.environ, "PYTHONWARNINGS": "ignore", "SO3_GRADEBOOK_URL": url}
-    env.pop("SO3_SANDBOX", None)
+    copy_part(batch, course, url, SHARDED)
+    env = course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS)
     processes = [
         subprocess.Popen(
-            [PY, "-m", "grader.course", "autograde", ASSIGNMENT, "--shard", f"{k}/2"],
+            [
+                PY,
+                "-m",
+                "grader.course",
+                "autograde",
+                ASSIGNMENT,
+                "--jobs",
+                "1",
+                "--shard",
+                f"{k}/2",
+            ],
             cwd=course,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -340,11 +339,11 @@ def test_two_grading_processes_share_the_class_on_one_postgresql(
         )
     assert graded_by[0] and graded_by[1], outs
     assert not graded_by[0] & graded_by[1], outs  # no submission graded twice
-    assert graded_by[0] | graded_by[1] == set(STUDENTS), outs
+    assert graded_by[0] | graded_by[1] == set(SHARDED), outs
     # the process that had broken_json fails (exit 1), the other one succeeds
     codes = sorted(process.returncode for process in processes)
     assert codes == [0, 1], outs
-    grades = run("-m", "grader.course", "grades", ASSIGNMENT, cwd=course, url=url)
+    grades = run("grades", ASSIGNMENT, cwd=course, url=url)
     assert grades.returncode == 0, grades.stdout + grades.stderr
     csvs = read_csvs(course)
     for name in ("grades.csv", "grades-by-question.csv"):
@@ -352,6 +351,7 @@ def test_two_grading_processes_share_the_class_on_one_postgresql(
         # differs (each process adds its own share): compared as sets of rows
         key = sorted(csvs[name][0])
         rows = sorted(tuple(r[k] for k in key) for r in csvs[name])
-        assert rows == sorted(tuple(r[k] for k in key) for r in batches["sqlite"][name]), name
+        expected = sorted(tuple(r[k] for k in key) for r in batch_rows(batch, name, SHARDED))
+        assert rows == expected, name
     count = postgres_cluster.query("shards", "SELECT count(*) FROM submitted_assignment")
-    assert count == [(len(STUDENTS) - 1,)]  # broken_json: nothing recorded
+    assert count == [(len(SHARDED) - 1,)]  # broken_json: nothing recorded
