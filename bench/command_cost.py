@@ -87,6 +87,9 @@ def _run(course: Path, *args: str) -> tuple[float, subprocess.CompletedProcess]:
 def import_seconds(course: Path, module: str) -> float | None:
     """Cumulative import time of ``module`` alone (``python -X importtime``), None if the
     checkout has no such module."""
+    path = course.joinpath(*module.split("."))
+    if not (path.with_suffix(".py").is_file() or (path / "__init__.py").is_file()):
+        return None  # (an editable install would find it in this checkout instead)
     _, result = _run(course, "-X", "importtime", "-c", f"import {module}")
     if result.returncode != 0:
         return None

@@ -35,13 +35,15 @@ class ReportCost:
 
 
 def generate(course: Path, n: int, rng: np.random.Generator) -> int:
-    """n students in the copy's gradebook, folders and autograde report; returns the number
+    """n students in the copy's gradebook, folders and grading records; returns the number
     of graded questions."""
     from nbgrader.api import Gradebook
 
+    from grader.autograde import MARKER, tree_hash
+
     url = f"sqlite:///{course / 'grader' / 'gradebook.db'}"
     submitted, autograded = course / "grader" / "submitted", course / "grader" / "autograded"
-    students = {}
+    records = course / "grader" / "reports" / "records" / ASSIGNMENT
     with Gradebook(url, COURSE_ID) as gb:
         notebook = gb.find_assignment(ASSIGNMENT).notebooks[0]
         cells = [(c.name, float(c.max_score)) for c in notebook.grade_cells if c.max_score]
@@ -53,7 +55,6 @@ def generate(course: Path, n: int, rng: np.random.Generator) -> int:
                 continue
             (submitted / student / ASSIGNMENT).mkdir(parents=True)
             if k % 50 == 13:  # ungraded: submitted, not graded
-                students[student] = {"status": "ungraded", "reason": "not a valid notebook"}
                 continue
             folder = autograded / student / ASSIGNMENT
             folder.mkdir(parents=True)
@@ -75,18 +76,16 @@ def generate(course: Path, n: int, rng: np.random.Generator) -> int:
                     "public_message": None if passed else f"{name}: {failure}",
                 }
             gb.db.commit()
-            students[student] = {
-                "status": "graded",
-                "problems": [],
-                "tampering": ["test cell x was modified"] if k % 97 == 5 else [],
-                "suspicious": [],
-                "faults": [],
-                "cells": verdicts,
+            marker = {
+                "submission_id": submission.id,
+                "submission_hash": tree_hash([submitted / student / ASSIGNMENT]),
+                "grading_hash": "",
+                "finished": "2026-01-01T00:00:00+00:00",
             }
-    report = {"assignment": ASSIGNMENT, "students": students}
-    path = course / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report))
+            (folder / MARKER).write_text(json.dumps(marker))
+            record = {"cells": verdicts, "faults": [], "grader_outputs": []}
+            (records / student).mkdir(parents=True)
+            (records / student / f"{notebook.name}.json").write_text(json.dumps(record))
     return len(cells)
 
 

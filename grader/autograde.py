@@ -52,8 +52,9 @@ from pathlib import Path
 from typing import IO
 
 from nbgrader.api import Base, Gradebook, MissingEntry
-from sqlalchemy import delete, select
+from sqlalchemy import delete, select, text
 from sqlalchemy.engine import Engine
+from sqlalchemy.exc import SQLAlchemyError
 
 from grader.course import Course, engine_for
 
@@ -117,11 +118,31 @@ def grading_hash(course: Course, assignment: str) -> str:
 # -- the gradebook: private copies and the one transaction -----------------------------------
 
 
+def _alembic_version(main: Engine) -> str | None:
+    """The schema version nbgrader recorded in the course gradebook (None: none)."""
+    try:
+        with main.connect() as conn:
+            return conn.execute(text("SELECT version_num FROM alembic_version")).scalar()
+    except SQLAlchemyError:
+        return None
+
+
 def make_template(main: Engine, path: Path, course_id: str) -> None:
-    """A private SQLite gradebook at ``path`` with the structure rows of the course's."""
+    """A private SQLite gradebook at ``path`` with the structure rows of the course's.
+
+    nbgrader's schema with the course gradebook's alembic version, as ``Gradebook`` makes a new
+    one, but without its ``alembic heads`` subprocess (seconds on a busy machine): the version
+    is read from the course gradebook (``Gradebook`` makes it when there is none)."""
     url = f"sqlite:///{path}"
-    Gradebook(url, course_id).close()  # nbgrader's schema and alembic version
+    version = _alembic_version(main)
     private = engine_for(url)
+    if version is None:
+        Gradebook(url, course_id).close()  # nbgrader's schema and alembic version
+    else:
+        Base.metadata.create_all(bind=private)
+        with private.begin() as dst:
+            dst.execute(text("CREATE TABLE alembic_version (version_num VARCHAR(32) NOT NULL)"))
+            dst.execute(text("INSERT INTO alembic_version VALUES (:v)"), {"v": version})
     tables = [Base.metadata.tables[name] for name in STRUCTURE_TABLES]
     with main.connect() as src, private.begin() as dst:
         for table in tables:

@@ -8,6 +8,7 @@ import io
 import json
 import os
 import shutil
+import sqlite3
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -103,6 +104,32 @@ def scores_of(url: str) -> dict[str, tuple]:
             )
             for cell in ("g1", "g2")
         }
+
+
+def test_the_private_template_has_the_courses_schema_version_without_a_subprocess(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A worker's private gradebook: nbgrader's schema, the course gradebook's alembic version
+    (nbgrader would run ``alembic heads`` to find it), the structure rows, no submission."""
+    import nbgrader.api
+
+    main_url = gradebook_with_one_cell(tmp_path / "main.db")
+    main = engine_for(main_url)
+
+    def no_subprocess(*args, **kwargs):
+        raise AssertionError("make_template ran a subprocess")
+
+    monkeypatch.setattr(nbgrader.api.sp, "check_output", no_subprocess)
+    template = tmp_path / "template.db"
+    make_template(main, template, COURSE)
+    with sqlite3.connect(template) as db, sqlite3.connect(tmp_path / "main.db") as original:
+        query = "SELECT version_num FROM alembic_version"
+        assert db.execute(query).fetchall() == original.execute(query).fetchall()
+        assert len(db.execute(query).fetchall()) == 1
+        assert db.execute("SELECT count(*) FROM submitted_assignment").fetchone() == (0,)
+    with Gradebook(f"sqlite:///{template}", COURSE) as gb:
+        assert [c.name for c in gb.find_notebook("nb", "a").grade_cells] == ["g1", "g2"]
+        assert [s.id for s in gb.students] == ["s"]
 
 
 def test_merge_replaces_the_submission_in_one_transaction_and_keeps_manual_marks(
