@@ -1,14 +1,17 @@
 """Benchmarks of the course: reference module vs SciPy (speed, accuracy), grading cost, book build.
 
     .venv/bin/python -m bench.run                  full run (minutes), writes bench/RESULTS.md
-    .venv/bin/python -m bench.run --smoke -o X.md  tiny sizes (under a minute), smoke test
+    .venv/bin/python -m bench.run --smoke -o X.md  tiny sizes (a few minutes), by hand
     options: --skip-numerics, --skip-grading, --skip-parallel, --skip-book, --skip-report,
              --submissions 1,10,50, --parallel-submissions 50, --batches 1,1000,1000000,
              --class-size 300
 
 Prints the tables (one markdown block) and writes them, with the machine they ran on, to the
 output file. No number here is checked by a test; the goals are stated beside the numbers.
-Exit status 1 if grading two at a time gave other grades than one at a time.
+Exit status 1 if grading two at a time gave other grades than one at a time. The test suite
+runs ``--smoke --skip-grading --skip-parallel --skip-book`` (tests/test_bench_smoke.py: the
+numerics and the class report; the grading and book tables on made-up results); the grading and
+book benchmarks run with ``make bench``.
 """
 
 from __future__ import annotations
@@ -399,7 +402,9 @@ def main(argv: list[str] | None = None) -> int:
         help="markdown file to write (default bench/RESULTS.md; none for --smoke)",
     )
     parser.add_argument("--skip-numerics", action="store_true", help="no speed, no accuracy")
-    parser.add_argument("--skip-grading", action="store_true")
+    parser.add_argument(
+        "--skip-grading", action="store_true", help="no grading cost, no command cost"
+    )
     parser.add_argument("--skip-parallel", action="store_true")
     parser.add_argument("--skip-book", action="store_true")
     parser.add_argument("--skip-report", action="store_true")
@@ -461,7 +466,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_book:
         progress("book: clean build, cached rebuild")
         sections.append(book_table(book_build.book(smoke=smoke)))
-    sections.append(importlib.import_module("bench.command_cost").section(smoke, progress))
+    if not args.skip_grading:  # the command cost regrades a submission: a grading benchmark
+        sections.append(importlib.import_module("bench.command_cost").section(smoke, progress))
     progress("done")
 
     body = []

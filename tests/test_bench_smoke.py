@@ -1,5 +1,8 @@
-"""Smoke run of the benchmarks (bench/run.py --smoke): every section runs at tiny sizes and its
-table has the expected rows with numbers in them. No time is asserted."""
+"""Smoke run of the benchmarks (bench/run.py --smoke, without the grading, parallel grading and
+book sections, which grade and build for minutes: `make bench` runs them): the numerics and the
+class report run at tiny sizes and their tables have the expected rows with numbers in them; the
+tables of the grading, parallel grading and book sections are made from made-up results and
+checked the same way. No time is asserted."""
 
 from __future__ import annotations
 
@@ -13,6 +16,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 NUMBER = re.compile(r"[-+]?\d+(\.\d+)?([eE][-+]?\d+)?")
 
+SMOKE = ("--smoke", "--skip-grading", "--skip-parallel", "--skip-book")
+
 pytestmark = pytest.mark.slow
 
 
@@ -20,7 +25,7 @@ pytestmark = pytest.mark.slow
 def smoke(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("bench") / "RESULTS.md"
     result = subprocess.run(
-        [sys.executable, "-m", "bench.run", "--smoke", "--output", str(out)],
+        [sys.executable, "-m", "bench.run", *SMOKE, "--output", str(out)],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -74,32 +79,56 @@ def test_accuracy_rows_for_every_regime_with_small_errors(smoke) -> None:
     assert min(float(c) for c in table["pi"][0][3:7]) > 0
 
 
-def test_grading_rows_floor_autograde_and_parallel(smoke) -> None:
-    table = rows(smoke["text"])
-    floor = next(v for k, v in table.items() if k.startswith("floor: "))[0]
-    autograde = next(v for k, v in table.items() if "course.py autograde" in k)
+def test_the_sections_left_out_do_not_run(smoke) -> None:
+    text = smoke["text"]
+    for section in ("**Grading cost**", "**Parallel grading**", "**Book**", "Command cost"):
+        assert section not in text
+
+
+def test_grading_rows_floor_autograde_and_parallel() -> None:
+    from bench import grading_cost, run
+
+    floor = grading_cost.Floor(1.6, 1.9, 0.8, 1, 2.4, 2.0)
+    autograde = grading_cost.Autograde(1, 4.0, 3.0, 1, [2.5], None)
+    unsandboxed = grading_cost.Autograde(1, 3.2, 2.4, 1, [1.9], False)
+    parallel = grading_cost.Parallel(2, 2, 5.0, 7.5, 2, 0)
+    table = rows("\n".join(run.grading_table([autograde], unsandboxed, floor, parallel)))
+    floor_row = next(v for k, v in table.items() if k.startswith("floor: "))[0]
+    autograde_rows = next(v for k, v in table.items() if "course.py autograde" in k)
     per_student = next(v for k, v in table.items() if k.startswith("of which nbgrader"))[0]
-    parallel = next(v for k, v in table.items() if "nbgrader autograde --student" in k)[0]
+    parallel_row = next(v for k, v in table.items() if "nbgrader autograde --student" in k)[0]
     sandboxed = table["the same in the course's sandboxed kernel"][0]
-    unsandboxed = next(v for k, v in table.items() if "SO3_SANDBOX=0" in k)[0]
-    assert [r[1] for r in autograde] == ["1"]
-    for row in [floor, sandboxed, *autograde, per_student, unsandboxed, parallel]:
+    unsandboxed_row = next(v for k, v in table.items() if "SO3_SANDBOX=0" in k)[0]
+    assert [r[1] for r in autograde_rows] == ["1"]
+    for row in [floor_row, sandboxed, *autograde_rows, per_student, unsandboxed_row, parallel_row]:
         assert all(is_number(c) for c in row[1:5]), row
-    for row in [*autograde, unsandboxed, parallel]:
+    for row in [*autograde_rows, unsandboxed_row, parallel_row]:
         assert is_number(row[5]), row  # cores busy
-    assert float(floor[2]) > 0
-    assert parallel[1] == "2" and "2/2 graded full marks" in parallel[0], parallel
+    assert float(floor_row[2]) > 0
+    assert parallel_row[1] == "2" and "2/2 graded full marks" in parallel_row[0], parallel_row
+    # wall, s per submission, x floor and cores busy of the autograde row: 4.0 s for one,
+    # 4.0 / 1.6 = 2.50 times the floor, 3.0 / 4.0 = 0.75 cores
+    assert autograde_rows[0][2:6] == ["4.00", "4.00", "2.50", "0.75"], autograde_rows
+    assert per_student[2:4] == ["2.50", "2.50"], per_student
 
 
-def test_book_rows_clean_and_cached_build(smoke) -> None:
-    table = rows(smoke["text"])
+def test_book_rows_clean_and_cached_build() -> None:
+    from bench import book_build, run
+
+    build = book_build.BookBuild(
+        80.0, 3.1, True, True, 2, 20.5, "book/04-exp-is-a-rotation.md", 8.0, ("-W",), True
+    )
+    table = rows("\n".join(run.book_table(build)))
     clean = next(v for k, v in table.items() if k.startswith("clean build"))[0]
     cached = table["cached rebuild (nothing changed)"][0]
     slowest = next(v for k, v in table.items() if k.startswith("slowest notebook: "))[0]
     assert clean[2] == "ok" and cached[2] == "ok"
     for row in (clean, cached, slowest):
         assert is_number(row[1]), row
-    assert "04-exp-is-a-rotation" in slowest[0] or "intro" in slowest[0]
+    assert "04-exp-is-a-rotation" in slowest[0]
+    assert "(2 notebooks executed)" in clean[0] and clean[1] == "80.0"
+    failed = book_build.BookBuild(80.0, 3.1, False, True, 2, 20.5, "x.md", 8.0, ("-W",), True)
+    assert rows("\n".join(run.book_table(failed)))[clean[0]][0][2] == "FAILED"
 
 
 def test_class_report_row_for_the_generated_class(smoke) -> None:
@@ -112,8 +141,17 @@ def test_class_report_row_for_the_generated_class(smoke) -> None:
     assert float(row[1]) > 0 and float(row[2]) > 0, row
 
 
-def test_parallel_grading_rows_and_the_identical_grades_verdict(smoke) -> None:
-    text = smoke["text"]
+def test_parallel_grading_rows_and_the_identical_grades_verdict() -> None:
+    from bench import parallel_grading, run
+
+    header = ["student", "assignment", "notebook", "grade_id", "score", "max_score", "status"]
+    grades = [header, ["ann", "so3-exp-log", "so3_exp_log", "hat_generic", "2", "2", "graded"]]
+    runs = [
+        parallel_grading.Run(jobs, 4, wall, 0.9 * wall * jobs, [wall / 4] * 4, grades)
+        for jobs, wall in ((1, 20.0), (2, 11.0))
+    ]
+    comparison = parallel_grading.Comparison(runs, 1, [], (1, 1, 1), (1, 1, 1))
+    text = "\n".join(run.parallel_table(comparison))
     assert "**Parallel grading** (`course.py autograde so3-exp-log --jobs 1` against" in text
     assert "the same 4 submissions, 1 of them with a mistake" in text
     table = rows(text)
@@ -127,6 +165,7 @@ def test_parallel_grading_rows_and_the_identical_grades_verdict(smoke) -> None:
     speedup = re.search(r"^Speed-up of `--jobs 2`: (\d+\.\d\d)× \(goal: >= 1\.7×", text, re.M)
     assert speedup, text
     assert float(speedup.group(1)) == pytest.approx(float(one[2]) / float(two[2]), abs=0.02)
+    assert speedup.group(1) == "1.82"  # 20 / 11
     assert "`grades-by-question.csv` of the two runs: identical" in text
 
 
