@@ -5,9 +5,11 @@ and graded reports that send what the student's functions return, as data."""
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import sys
 import time
+import types
 
 import numpy as np
 import pytest
@@ -87,12 +89,13 @@ def test_check_stops_an_endless_loop_and_ignores_warnings(sent) -> None:
     assert stderr.getvalue() == ""
 
 
-def test_the_call_limit_counts_cpu_time_and_waiting_has_a_wider_limit(sent) -> None:
-    """A call that waits 0.6 s computes almost nothing: it passes a 0.3 s CPU limit (a busy
+def test_the_call_limit_counts_cpu_time_and_waiting_has_a_wider_limit(sent, monkeypatch) -> None:
+    """A call that waits 0.6 s computes almost nothing: it passes a 0.15 s CPU limit (a busy
     machine stretches the clock, not the CPU time). A call that waits for ever ends at the
     clock limit, CALL_WALL_FACTOR times the CPU limit, with its own message."""
     check, error = grading.check, grading.CheckError
     assert grading.CALL_WALL_FACTOR == 10
+    monkeypatch.setattr(grading, "CALL_TIME_LIMIT", 0.15)
 
     def waits(x):
         time.sleep(0.6)
@@ -106,19 +109,55 @@ def test_the_call_limit_counts_cpu_time_and_waiting_has_a_wider_limit(sent) -> N
             time.sleep(0.05)
 
     start = time.monotonic()
-    with pytest.raises(error, match=r"did not return within 3 s on the clock \(is it waiting"):
+    with pytest.raises(error, match=r"did not return within 1.5 s on the clock \(is it waiting"):
         check("f", "r", sleeps_for_ever, [[1.0]] * 3, [[1.0]] * 3, atol=0)
-    assert 2.9 < time.monotonic() - start < 60  # the clock limit, once (it stops at the first)
+    assert 1.4 < time.monotonic() - start < 60  # the clock limit, once (it stops at the first)
 
     def computes_for_ever(x):
         while True:
             pass
 
     before = time.process_time()
-    with pytest.raises(error, match=r"did not return within 0.3 s of CPU time \(an endless"):
+    with pytest.raises(error, match=r"did not return within 0.15 s of CPU time \(an endless"):
         check("f", "r", computes_for_ever, [[1.0]], [[1.0]], atol=0)
-    assert 0.2 < time.process_time() - before < 3  # (the timer counts in clock ticks)
+    assert 0.1 < time.process_time() - before < 3  # (the timer counts in clock ticks)
     assert [f["kind"] for f in sent[-1]["findings"]] == ["timeout"]
+
+
+def _fresh_grading() -> types.ModuleType:
+    """A new copy of the grading helpers, as a kernel imports them (its settings read now)."""
+    spec = importlib.util.spec_from_file_location("grading_fresh_copy", grading.__file__)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_call_limit_is_a_setting_of_the_environment(monkeypatch) -> None:
+    """SO3_CALL_TIME_LIMIT (which the grader passes into the kernel) sets the CPU time per
+    call; unset or empty, it is 2 s; anything but a positive number of seconds is refused when
+    the helpers are imported."""
+    monkeypatch.delenv(grading.CALL_TIME_SETTING, raising=False)
+    assert grading.CALL_TIME_SETTING == "SO3_CALL_TIME_LIMIT"
+    assert _fresh_grading().CALL_TIME_LIMIT == 2.0
+    monkeypatch.setenv("SO3_CALL_TIME_LIMIT", "")
+    assert _fresh_grading().CALL_TIME_LIMIT == 2.0
+    monkeypatch.setenv("SO3_CALL_TIME_LIMIT", "0.25")
+    fresh = _fresh_grading()
+    assert fresh.CALL_TIME_LIMIT == 0.25
+
+    def computes_for_ever(x):
+        while True:
+            pass
+
+    before = time.process_time()
+    value, found = fresh._call(computes_for_ever, [1.0])
+    assert value is None and found["kind"] == "timeout"
+    assert found["text"] == "did not return within 0.25 s of CPU time (an endless loop?)"
+    assert time.process_time() - before < 2  # its own limit, not the default one
+    for bad in ("0", "-1", "nan", "inf", "two seconds"):
+        monkeypatch.setenv("SO3_CALL_TIME_LIMIT", bad)
+        with pytest.raises(ValueError, match="SO3_CALL_TIME_LIMIT must be a positive number"):
+            _fresh_grading()
 
 
 def test_the_call_limit_puts_back_a_timer_that_was_running(sent) -> None:
