@@ -307,7 +307,7 @@ def test_students_validate_with_nbgrader(batch, tmp_path, name) -> None:
 def test_grading_without_the_sandbox_gives_the_same_scores(batch, tmp_path) -> None:
     """SO3_SANDBOX=0 (for debugging) switches the kernel back to the plain one."""
     copy_course(tmp_path, assignments=tuple(NAMES))
-    students = (FULL, BUGGY)
+    students = (BUGGY,)  # cells passed and cells failed, in every assignment
     for student in students:
         shutil.copytree(
             batch.root / "grader" / "submitted" / student,
