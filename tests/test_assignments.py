@@ -102,11 +102,6 @@ def values_test(assignment: Assignment):
     )
 
 
-def book_pages(text: str) -> list[str]:
-    """The pages a hint's chapter names, e.g. `book/so3.md`."""
-    return re.findall(r"`(book/[\w-]+\.md)`", text)
-
-
 def right_rows(assignment: Assignment, grade_id: str) -> list:
     reference = assignment.reference(assignment.test(grade_id).function)
     return [[np.asarray(reference(x)).tolist(), None] for x in assignment.inputs[grade_id]]
@@ -209,8 +204,11 @@ def test_grade_cells_are_per_function_with_points_and_total_stated(assignment, s
 
 def test_the_book_chapters_of_the_hints_exist_and_the_notebook_names_them(assignment, source):
     text = "".join(c.source for c in source.cells)
-    pages = {t.book_page or page for t in assignment.tests for page in book_pages(t.book or "")}
-    assert pages, "no hint points to a chapter of the book"
+    chapters = [t for t in assignment.tests if t.book is not None]
+    assert chapters, "no hint points to a chapter of the book"
+    # each chapter a hint names has its page as data: the feedback links to it
+    assert [t.grade_id for t in chapters if t.book_page is None] == []
+    pages = {t.book_page for t in chapters}
     for page in pages:
         assert (NOTEBOOKS.parent / page).is_file(), page
         assert f"`{page}`" in text, page
