@@ -1,8 +1,10 @@
 """Autograding several submissions at a time (``autograde --jobs N``): the grades of one at a
 time, hostile submissions beside honest ones, and runs killed in the middle.
 
-One course copy; the submissions below. The first run grades one at a time, the second two at a
-time; then runs are killed (the whole run, one worker) while they grade new submissions."""
+One course copy; the submissions below (three honest, two hostile). The first run grades the
+honest ones one at a time, the second all of them two at a time; then the honest ones hand in
+each other's notebooks, a run is killed as a whole in the middle, and its rerun has one of its
+workers killed."""
 
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from grader.catalogue import Assignment
 from tests.course_copy import (
     copy_course,
     grade_rows,
@@ -30,16 +33,19 @@ from tests.course_copy import (
     wait_until,
 )
 from tests.so3_submissions import HAT_TRANSPOSED, TEXTBOOK_LOG
+from tests.test_grading_adversarial import FILLS_DISK
 
 PY = sys.executable
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
 MARK = f"so3-parallel-{os.getpid()}"
+SOURCE = Path(__file__).resolve().parents[1] / "notebooks" / ASSIGNMENT
 
 pytestmark = pytest.mark.slow
 
 # Threads that keep every core busy (hashing releases the GIL) and a fan-out of busy processes,
-# within the sandbox's process limit, all running while the whole notebook is graded.
+# within the sandbox's process limit, all running while the whole notebook is graded: eight
+# busy for the machine's two cores (more would only make every grading beside it longer).
 BURNER = f"""\
 import hashlib as _hashlib
 import os as _os
@@ -54,14 +60,15 @@ def _burn():
         _hashlib.sha256(block).digest()
 
 
-for _ in range(4):
+for _ in range(2):
     _threading.Thread(target=_burn, daemon=True).start()
-for _ in range(24):
+for _ in range(6):
     if _os.fork() == 0:
         while True:
             pass
 
 """
+# (the burner also fills its sandbox's disk, FILLS_DISK: 512 MiB, then 10000 files, kept)
 # Memory up to close to the sandbox's limit (kept), then a flood of output.
 HOARDER = """\
 _kept = []
@@ -78,7 +85,6 @@ HONEST = {
     "b_correct": {},
     "d_textbook_log": {"log_so3_answer": TEXTBOOK_LOG},
     "f_hat_transposed": {"hat_answer": HAT_TRANSPOSED},
-    "h_correct": {},
 }
 HOSTILE = ("a_burner", "c_hoarder")
 
@@ -131,7 +137,10 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
         NOTEBOOK,
         "a_burner",
         answers,
-        {"hat_answer": BURNER + answers["hat_answer"]},
+        {
+            "hat_answer": BURNER + answers["hat_answer"],
+            "vee_answer": FILLS_DISK + "\n\n" + answers["vee_answer"],
+        },
     )
     submit(
         tmp,
@@ -142,7 +151,8 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
         {"vee_answer": HOARDER + answers["vee_answer"]},
     )
     start = time.monotonic()
-    alone = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1")
+    honest = [arg for student in HONEST for arg in ("--student", student)]
+    alone = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", *honest)
     alone_seconds = time.monotonic() - start
     assert alone.returncode == 0, alone.stdout + alone.stderr
     rows_alone = grade_rows(tmp)
@@ -169,9 +179,10 @@ def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch) -> None:
     honest_parallel = {k: v for k, v in batch["rows_parallel"].items() if k[0] in HONEST}
     assert honest_parallel == honest_alone
     # and the grades are the ones the answers deserve (not two runs agreeing on a wrong one)
-    assert set(of(batch["rows_alone"], "b_correct").values()) != {"0"}
-    assert of(batch["rows_alone"], "b_correct") == of(batch["rows_alone"], "h_correct")
-    full = of(batch["rows_alone"], "b_correct")
+    points = {t.grade_id: float(t.points) for t in Assignment.load(SOURCE).tests}
+    correct = of(batch["rows_alone"], "b_correct")
+    assert {g: float(s) for g, s in correct.items() if g in points} == points  # full marks
+    full = correct
 
     def lost(student: str) -> set[str]:
         return {g for g, score in of(batch["rows_alone"], student).items() if score != full[g]}
@@ -203,7 +214,18 @@ def test_the_hostile_submissions_did_what_they_were_written_to(batch) -> None:
     hoarder = report["students"]["c_hoarder"]
     assert hoarder["status"] == "graded"
     assert any(f["kind"] == "output_cut" for f in hoarder["faults"]), hoarder["faults"]
-    assert report["students"]["a_burner"]["status"] == "graded"
+    burner = report["students"]["a_burner"]
+    assert burner["status"] == "graded"
+    # it filled its disk too: its own sandbox was full, no other submission's
+    kinds = {fault["kind"] for fault in burner["faults"]}
+    assert {"sandbox_disk_bytes", "sandbox_disk_files"} <= kinds, burner["faults"]
+    others = [
+        student
+        for student, entry in report["students"].items()
+        if student != "a_burner"
+        and any(f["kind"].startswith("sandbox_") for f in entry.get("faults", []))
+    ]
+    assert not others, others
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
@@ -230,7 +252,7 @@ def rotate(batch: dict) -> dict[str, str]:
 def expected_after(batch: dict, holder: dict[str, str], cycle: dict[str, str]) -> dict:
     """Rows once every rotated student is graded: the rows of the student whose answers each
     now has, as the first run graded them."""
-    rows = dict(batch["rows_alone"])
+    rows = dict(batch["rows_parallel"])  # every student, as graded two at a time
     new_holder = {s: holder[cycle[s]] for s in cycle}
     for student, owner in new_holder.items():
         for grade_id, score in of(batch["rows_alone"], owner).items():
@@ -250,13 +272,16 @@ def assert_no_process_left(tmp: Path) -> None:
     )
 
 
-def test_a_killed_run_loses_nothing_and_a_rerun_grades_what_is_left(batch) -> None:
+def test_a_killed_run_or_worker_loses_nothing_and_a_rerun_grades_what_is_left(batch) -> None:
+    """The honest students hand in each other's notebooks. 1. SIGKILL of the whole run, two at
+    a time, once it has recorded its first grade: every recorded grade stays, nothing that was
+    not graded to the end is credited, no process is left. 2. Its rerun grades what is left,
+    two at a time; SIGKILL of one of its workers while it grades: that submission fails, named
+    with the signal, the other is graded. 3. A last run grades the one left."""
     tmp = batch["tmp"]
     holder = {s: s for s in HONEST}
-    # 1. SIGKILL of the whole run, in the middle of two at a time
     cycle = rotate(batch)
     expected = expected_after(batch, holder, cycle)
-    before = grade_rows(tmp)
     process = graded_one(tmp)
     os.kill(process.pid, signal.SIGKILL)
     process.wait(timeout=60)
@@ -264,30 +289,17 @@ def test_a_killed_run_loses_nothing_and_a_rerun_grades_what_is_left(batch) -> No
     after = grade_rows(tmp)
     done = []
     for student in HONEST:
-        if student not in cycle:
-            assert of(after, student) == of(before, student)  # untouched, still graded
-        elif set(of(after, student).values()) == {"ungraded"}:
+        if set(of(after, student).values()) == {"ungraded"}:
             continue  # not graded to the end: not credited
-        else:
-            assert of(after, student) == of(expected, student), student
-            done.append(student)
+        assert of(after, student) == of(expected, student), student
+        done.append(student)
     assert done, "the kill came after the first grade was recorded"
     assert len(done) < len(cycle), "the run was killed before it finished"
     for hostile in HOSTILE:
-        assert of(after, hostile) == of(before, hostile)
-    rerun = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2")
-    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
-    assert f"{len(cycle) - len(done)} submission(s) to grade" in rerun.stdout
-    assert grade_rows(tmp) == expected
+        assert of(after, hostile) == of(batch["rows_parallel"], hostile)  # still graded
     assert not list((tmp / "grader" / "autograded").rglob(".pending-*"))
-    assert not (tmp / "grader" / "staging").exists() or not any(
-        (tmp / "grader" / "staging").iterdir()
-    )
 
-    # 2. SIGKILL of one worker: its submission fails, the others are graded, a rerun finishes
-    cycle = rotate(batch)
-    expected = expected_after(batch, holder, cycle)
-    process = graded_one(tmp)
+    process = start_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", until="to grade")
     # a worker that is grading: it has a kernel (its child) running
     assert wait_until(lambda: [w for w in workers_of(process.pid) if children_of(w)], 120)
     busy = [w for w in workers_of(process.pid) if children_of(w)]
@@ -295,9 +307,17 @@ def test_a_killed_run_loses_nothing_and_a_rerun_grades_what_is_left(batch) -> No
     out = process.stdout.read()
     assert process.wait(timeout=600) == 1, out
     assert "killed by signal 9" in out, out
+    # the killed worker's submission is named; the other left (if the kill above left two:
+    # it came at once after the first grade, so it nearly always does) is graded
+    graded = [s for s in HONEST if f"{s}: graded" in out]
+    assert len(graded) == len(cycle) - len(done) - 1, out
     rerun = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2")
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert "1 submission(s) to grade" in rerun.stdout, rerun.stdout
     assert grade_rows(tmp) == expected
+    assert not list((tmp / "grader" / "autograded").rglob(".pending-*"))
+    assert not (tmp / "grader" / "staging").exists() or not any(
+        (tmp / "grader" / "staging").iterdir()
+    )
     assert_no_process_left(tmp)
     shutil.rmtree(tmp / "grader" / "backups", ignore_errors=True)
