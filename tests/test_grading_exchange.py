@@ -23,10 +23,10 @@ import nbformat
 import pytest
 
 from grader.course import load_config
+from tests.assignments import NOTEBOOKS, mistakes
 from tests.course_copy import copy_course, solution_code
 from tests.course_copy import submit as submit_by_hand
 from tests.so3_submissions import HAT_TRANSPOSED
-from tests.test_grading_e2e import EXPECTED_LOSSES
 from tests.test_grading_report import MATH_JS, MATH_READY_JS, open_offline
 from tests.unprivileged import PYTHON, as_user
 
@@ -39,7 +39,9 @@ COURSE_ID = load_config().CourseDirectory.course_id  # the course's name in the 
 TAG = f"{os.getpid() % 100_000}"
 ADA, BO = f"so3ada{TAG}", f"so3bo{TAG}"  # ada: the solution; bo: hat with its signs swapped
 BY_HAND = "byhand"  # copied into grader/submitted/ by the instructor, as without JupyterHub
-BUG = "hat_transposed"  # the same mistake in tests/test_grading_e2e.py: EXPECTED_LOSSES
+BUG = "hat_transposed"  # bo's mistake (notebooks/so3-exp-log/mistakes.toml)
+# the graded cells the mistake must lose (mistakes.toml: worked out from the bug)
+EXPECTED_LOSSES = {m.name: sorted(m.loses) for m in mistakes(NOTEBOOKS / ASSIGNMENT)}
 
 # Run as a student: fill the answer cells of the fetched notebook with the answers on stdin.
 EDIT = """import json, sys
@@ -168,7 +170,7 @@ def flow() -> Iterator[dict]:
         bo.nbgrader("submit", ASSIGNMENT)  # then its work: collect takes the newer one
         out["collect"] = run("collect", ASSIGNMENT)
         submit_by_hand(course, ASSIGNMENT, NOTEBOOK, BY_HAND, answers)
-        out["autograde"] = run("autograde", ASSIGNMENT)
+        out["autograde"] = run("autograde", ASSIGNMENT, "--jobs", "1")
         out["feedback"] = run("feedback", ASSIGNMENT)
         out["return"] = run("return-feedback", ASSIGNMENT)
         out["grades"] = run("grades", ASSIGNMENT)
