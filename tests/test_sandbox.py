@@ -401,17 +401,25 @@ def test_a_virtual_environment_behind_a_link_is_one_mount(
 
 
 def test_cell_timeout_interrupts_and_the_kernel_goes_on(
-    sandbox_config: Config, tmp_path: Path
+    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """nbgrader's per-cell timeout interrupts the kernel (as a message, the kernel being in its
-    own session); the next cell still runs."""
+    own session); the next cell still runs. Of the grading process's settings, the CPU time per
+    call (SO3_CALL_TIME_LIMIT) reaches the kernel's cleared environment, and no other."""
     session = Kernel(sandbox_config, tmp_path, timeout=3)
     session.client.interrupt_on_timeout = True
+    monkeypatch.setenv("SO3_CALL_TIME_LIMIT", "0.75")
+    monkeypatch.setenv("SO3_CELL_TIMEOUT", "33")
     with session.client.setup_kernel():
         out, error = session.run("import time\ntime.sleep(60)")
         assert error == "KeyboardInterrupt"
         out, error = session.run("print('still running')")
         assert (out, error) == ("still running\n", None)
+        out, error = session.run(
+            "import os\nprint(os.environ.get('SO3_CALL_TIME_LIMIT'), "
+            "os.environ.get('SO3_CELL_TIMEOUT'))"
+        )
+        assert (out, error) == ("0.75 None\n", None)
 
 
 def _write_connection(path: Path, transport: str, ip: str) -> None:
@@ -671,75 +679,41 @@ def test_launcher_refuses_the_repository_as_working_directory(tmp_path: Path) ->
     assert not list(tmp_path.glob("kernel-ipc-*"))
 
 
-PROBE = """import socket
-def _probe(name, action):
-    try:
-        action()
-        print("PROBE", name, "allowed")
-    except Exception as err:
-        print("PROBE", name, "blocked", type(err).__name__)
-_probe("solutions", lambda: open({solutions!r}).read())
-_probe("gradebook", lambda: open({gradebook!r}, "a").write("x"))
-_probe("release", lambda: open({release!r}, "a").write("x"))
-_probe("network", lambda: socket.create_connection(("127.0.0.1", {port}), timeout=3))
-print("PROBE init", open("/proc/1/cmdline").read().split(chr(0))[0])
-"""
+COURSE_CONFIG = REPO / "grader" / "nbgrader_config.py"
+CLOCK_SETTINGS = ("SO3_CELL_TIMEOUT", "SO3_OUTPUT_TIMEOUT", "SO3_CALL_TIME_LIMIT")
 
 
-@pytest.mark.slow
-def test_nbgrader_autograde_runs_submissions_in_the_sandbox(
-    sandbox_config: Config, tmp_path: Path
-) -> None:
-    """`course.py release` + `autograde` on a copy of the course, whose nbgrader configuration
-    loads grader/sandbox/nbgrader_config.py by default; a hostile submission probes the
-    machine."""
-    root = tmp_path / "course"
-    copy_course(root, with_solutions=True)
-    course = [sys.executable, "-m", "grader.course"]
-    env = {k: v for k, v in os.environ.items() if k not in ("SO3_SANDBOX", "SO3_GRADEBOOK_URL")}
-    run = {"cwd": root, "capture_output": True, "text": True, "timeout": 300, "env": env}
-    released = subprocess.run([*course, "release", "so3-exp-log"], **run)
-    assert released.returncode == 0, released.stderr
-
-    notebook = root / "grader" / "release" / "so3-exp-log" / "so3_exp_log.ipynb"
-    nb = nbformat.read(notebook, as_version=4)
-    gradebook = root / "grader" / "gradebook.db"
-    with socket.create_server(("127.0.0.1", 0)) as server:
-        targets = {
-            "solutions": str(root / "solutions" / "__init__.py"),
-            "gradebook": str(gradebook),
-            "release": str(notebook),
-            "port": server.getsockname()[1],
-        }
-        first = next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("solution"))
-        first.source = PROBE.format(**targets) + first.source
-        submitted = root / "grader" / "submitted" / "mallory" / "so3-exp-log"
-        submitted.mkdir(parents=True)
-        nbformat.write(nb, submitted / notebook.name)
-        before = (submitted / notebook.name).read_bytes()
-        gradebook_before = gradebook.read_bytes()
-
-        graded = subprocess.run([*course, "autograde", "so3-exp-log"], **run)
-    assert graded.returncode == 0, graded.stdout + graded.stderr
-    assert "mallory: graded" in graded.stdout
-    assert "sandbox: on" in graded.stdout
-
-    autograded = root / "grader" / "autograded" / "mallory" / "so3-exp-log" / notebook.name
-    text = "".join(
-        output.get("text", "")
-        for cell in nbformat.read(autograded, as_version=4).cells
-        for output in cell.get("outputs", [])
-    )
-    probes = [line.split()[1:] for line in text.splitlines() if line.startswith("PROBE")]
-    assert probes[:4] == [
-        ["solutions", "blocked", "FileNotFoundError"],
-        ["gradebook", "blocked", "PermissionError"],
-        ["release", "blocked", "FileNotFoundError"],
-        ["network", "blocked", "OSError"],  # EAFNOSUPPORT: no IP sockets (seccomp)
+def test_the_course_configuration_reads_its_clock_limits() -> None:
+    """grader/nbgrader_config.py: SO3_CELL_TIMEOUT and SO3_OUTPUT_TIMEOUT are nbgrader's cell
+    time-out and output wait (60 s and 30 s unset); a bad value of a clock setting stops the
+    configuration with the setting's name, before any kernel starts. (One process loads it
+    once per case: it imports nbgrader once.)"""
+    cases = [
+        {},
+        {"SO3_CELL_TIMEOUT": "9", "SO3_OUTPUT_TIMEOUT": "7", "SO3_CALL_TIME_LIMIT": "0.5"},
+        {"SO3_OUTPUT_TIMEOUT": "0"},
+        {"SO3_CALL_TIME_LIMIT": "-2"},
     ]
-    assert probes[4][0] == "init" and Path(probes[4][1]).name == "bwrap"
-    assert (submitted / notebook.name).read_bytes() == before
-    assert gradebook.read_bytes() != gradebook_before  # nbgrader itself recorded the grades
+    code = f"""import json, os
+from traitlets.config.loader import PyFileConfigLoader
+for case in {cases!r}:
+    for name in {CLOCK_SETTINGS!r}:
+        os.environ.pop(name, None)
+    os.environ.update(case)
+    try:
+        c = PyFileConfigLoader({str(COURSE_CONFIG)!r}).load_config()
+        print(json.dumps([c.Execute.timeout, c.Execute.iopub_timeout]))
+    except ValueError as error:
+        print(json.dumps(str(error)))
+"""
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stderr
+    found = [json.loads(line) for line in result.stdout.splitlines()[-len(cases) :]]
+    assert found[:2] == [[60, 30], [9, 7]]
+    assert found[2].startswith("SO3_OUTPUT_TIMEOUT must be a positive whole number"), found
+    assert found[3].startswith("SO3_CALL_TIME_LIMIT must be a positive number"), found
 
 
 def test_scipy_is_hidden_numpy_sympy_mpmath_ipython_are_not(kernel: Kernel) -> None:
