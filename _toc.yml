@@ -36,6 +36,11 @@ parts:
       - file: book/se2
         sections:
           - file: notebooks/derivations/10-se2
+  - caption: Calculus on the groups
+    chapters:
+      - file: book/calculus
+        sections:
+          - file: notebooks/derivations/11-se3-calculus
   - caption: Wrapping up
     chapters:
       - file: book/summary

@@ -278,3 +278,38 @@ se2.md:
     checks: ['notebook: 10-se2#se2-log', 'notebook: 10-se2#se2-angle']
   - label: eq-se2-robot
     checks: ['page: se2#check-se2-robot']
+
+calculus.md:
+  - label: eq-plus-minus
+    checks: ['notebook: 11-se3-calculus#left-right', 'page: calculus#check-conventions']
+  - label: eq-right-left
+    checks: ['notebook: 11-se3-calculus#left-right']
+  - label: eq-convention-conversion
+    checks: ['notebook: 11-se3-calculus#left-right', 'page: calculus#check-conventions']
+  - label: eq-se3-jacobian-definition
+    checks: ['notebook: 11-se3-calculus#q-numeric']
+  - label: eq-se3-jacobians
+    checks:
+      - 'notebook: 11-se3-calculus#jacobian-blocks'
+      - 'notebook: 11-se3-calculus#q-numeric'
+      - 'notebook: 11-se3-calculus#jr-jl-inverse'
+  - label: eq-q-closed
+    checks: ['notebook: 11-se3-calculus#q-series', 'notebook: 11-se3-calculus#q-numeric']
+  - label: eq-q-coefficients
+    checks: ['notebook: 11-se3-calculus#q-series', 'notebook: 11-se3-calculus#q-numeric']
+  - label: eq-se3-jacobian-proof
+    checks: ['notebook: 11-se3-calculus#jacobian-blocks']
+  - label: eq-q-series
+    checks: ['notebook: 11-se3-calculus#q-series', 'notebook: 11-se3-calculus#q-numeric']
+  - label: eq-se3-jacobian-inverses
+    checks: ['notebook: 11-se3-calculus#jr-jl-inverse']
+  - label: eq-adjoint-properties
+    checks: ['notebook: 11-se3-calculus#adjoint-product', 'notebook: 11-se3-calculus#left-right']
+  - label: eq-wrench
+    checks: ['notebook: 11-se3-calculus#wrench']
+  - label: eq-covariance-propagation
+    checks: ['notebook: 11-se3-calculus#covariance', 'page: calculus#check-banana']
+  - label: eq-se3-geodesic
+    checks: ['page: calculus#check-interpolation']
+  - label: eq-bch
+    checks: ['page: calculus#check-interpolation']

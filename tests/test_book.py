@@ -74,6 +74,7 @@ PROOFS = {
     "so3-jacobians": ["definition", "theorem", "proof"],
     "se3-logarithm": ["proposition", "proof"],
     "se2": ["proposition", "proof"],
+    "calculus": ["definition", "theorem", "proposition", "proof"],
 }
 
 

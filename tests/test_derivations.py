@@ -94,6 +94,12 @@ MUTATIONS = {
         "[[half, -theta / 2], [theta / 2, half]]",
         "the off-diagonal entries of V_2^-1 with the wrong sign",
     ),
+    "11-se3-calculus.md": (
+        "adjoint-product",
+        "skew(K * q + d * p)",
+        "skew(K * q - d * p)",
+        "Ad_{T1 T2} built with the translation R1 p2 - p1",
+    ),
 }
 
 
