@@ -49,14 +49,13 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO
-
-from nbgrader.api import Base, Gradebook, MissingEntry
-from sqlalchemy import delete, select, text
-from sqlalchemy.engine import Engine
-from sqlalchemy.exc import SQLAlchemyError
+from typing import IO, TYPE_CHECKING
 
 from grader.course import Course, engine_for
+
+if TYPE_CHECKING:
+    from sqlalchemy import Table
+    from sqlalchemy.engine import Engine
 
 MARKER = ".grading-run.json"
 STAGING = "staging"
@@ -118,8 +117,19 @@ def grading_hash(course: Course, assignment: str) -> str:
 # -- the gradebook: private copies and the one transaction -----------------------------------
 
 
+def tables() -> dict[str, Table]:
+    """nbgrader's gradebook tables (imported when first needed: the grading process starts its
+    first worker before it pays for nbgrader and SQLAlchemy)."""
+    from nbgrader.api import Base
+
+    return Base.metadata.tables
+
+
 def _alembic_version(main: Engine) -> str | None:
     """The schema version nbgrader recorded in the course gradebook (None: none)."""
+    from sqlalchemy import text
+    from sqlalchemy.exc import SQLAlchemyError
+
     try:
         with main.connect() as conn:
             return conn.execute(text("SELECT version_num FROM alembic_version")).scalar()
@@ -133,6 +143,9 @@ def make_template(main: Engine, path: Path, course_id: str) -> None:
     nbgrader's schema with the course gradebook's alembic version, as ``Gradebook`` makes a new
     one, but without its ``alembic heads`` subprocess (seconds on a busy machine): the version
     is read from the course gradebook (``Gradebook`` makes it when there is none)."""
+    from nbgrader.api import Base, Gradebook
+    from sqlalchemy import delete, select, text
+
     url = f"sqlite:///{path}"
     version = _alembic_version(main)
     private = engine_for(url)
@@ -143,11 +156,11 @@ def make_template(main: Engine, path: Path, course_id: str) -> None:
         with private.begin() as dst:
             dst.execute(text("CREATE TABLE alembic_version (version_num VARCHAR(32) NOT NULL)"))
             dst.execute(text("INSERT INTO alembic_version VALUES (:v)"), {"v": version})
-    tables = [Base.metadata.tables[name] for name in STRUCTURE_TABLES]
+    structure = [Base.metadata.tables[name] for name in STRUCTURE_TABLES]
     with main.connect() as src, private.begin() as dst:
-        for table in tables:
+        for table in structure:
             dst.execute(delete(table))
-        for table in tables:
+        for table in structure:
             rows = [dict(row) for row in src.execute(select(table)).mappings()]
             if rows:
                 dst.execute(table.insert(), rows)
@@ -156,7 +169,9 @@ def make_template(main: Engine, path: Path, course_id: str) -> None:
 
 def _submission_rows(conn, assignment_id: str, student: str) -> dict[str, list[dict]]:
     """The rows of one student's submission of one assignment, by table."""
-    t = Base.metadata.tables
+    from sqlalchemy import select
+
+    t = tables()
     rows: dict[str, list[dict]] = {name: [] for name in SUBMISSION_TABLES}
     sa = t["submitted_assignment"]
     found = conn.execute(
@@ -178,7 +193,10 @@ def _submission_rows(conn, assignment_id: str, student: str) -> dict[str, list[d
 
 
 def assignment_id(conn, name: str) -> str:
-    table = Base.metadata.tables["assignment"]
+    from nbgrader.api import MissingEntry
+    from sqlalchemy import select
+
+    table = tables()["assignment"]
     found = conn.execute(select(table.c.id).where(table.c.name == name)).scalar()
     if found is None:
         raise MissingEntry(f"no assignment {name} in the gradebook")
@@ -193,7 +211,9 @@ def merge_submission(main: Engine, private: Engine, assignment: str, student: st
         new = _submission_rows(src, assignment_id(src, assignment), student)
     if len(new["submitted_assignment"]) != 1:
         raise RuntimeError(f"the worker recorded no submission of {student}")
-    t = Base.metadata.tables
+    from sqlalchemy import delete
+
+    t = tables()
     with main.begin() as conn:
         old = _submission_rows(conn, assignment_id(conn, assignment), student)
         old_notebooks = {r["id"]: r["notebook_id"] for r in old["submitted_notebook"]}
@@ -220,7 +240,9 @@ def merge_submission(main: Engine, private: Engine, assignment: str, student: st
 
 def recorded_submission_id(main: Engine, assignment: str, student: str) -> str | None:
     """The id of the student's submitted-assignment row in the course gradebook, or None."""
-    table = Base.metadata.tables["submitted_assignment"]
+    from sqlalchemy import select
+
+    table = tables()["submitted_assignment"]
     with main.connect() as conn:
         return conn.execute(
             select(table.c.id).where(
@@ -473,10 +495,9 @@ class Run:
             except BaseException as error:  # reported after the other slots finish
                 errors.append(error)
             finally:
-                if worker is not None:
-                    with contextlib.suppress(OSError):
-                        worker.stdin.close()
-                    worker.wait()
+                # idle between submissions (every answer read): ended at once rather than
+                # waiting for its interpreter to tear nbgrader down
+                stop_worker(worker)
                 log.close()
 
         threads = [threading.Thread(target=slot, args=(n,)) for n in range(self.jobs)]
@@ -609,11 +630,14 @@ def start_worker(root: Path, log: IO) -> subprocess.Popen:
 
 
 def stop_worker(worker: subprocess.Popen | None) -> None:
-    """End a worker that was given nothing to grade."""
-    if worker is not None and worker.poll() is None:
+    """End a worker that is grading nothing (given nothing yet, or every answer read)."""
+    if worker is None:
+        return
+    with contextlib.suppress(OSError):
+        worker.stdin.close()
+    if worker.poll() is None:
         worker.kill()
-    if worker is not None:
-        worker.wait()
+    worker.wait()
 
 
 def read_json(path: Path) -> dict:
@@ -639,6 +663,12 @@ def worker() -> int:
     from grader.course import load_config, put_own_scripts_on_path
 
     put_own_scripts_on_path()
+    # what grading imports (nbgrader's apps and autograder, the course's preprocessors), now,
+    # while the grading process prepares the first job rather than after it is handed over
+    from nbgrader.apps.api import NbGraderAPI  # noqa: F401
+    from nbgrader.converters import Autograde  # noqa: F401
+
+    load_config()
     for line in sys.stdin:
         job = json.loads(line)
         config = load_config()

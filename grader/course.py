@@ -190,6 +190,26 @@ def default_jobs() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def nbgrader_without_server_extensions() -> None:
+    """Make ``import nbgrader.<module>`` load that module without nbgrader's package
+    ``__init__``, which imports its Jupyter server extensions (the exchange, every app and
+    preprocessor, nbconvert, tornado handlers): seconds that a process which only reads the
+    gradebook and the course folders does not need. Only for such a process (the grading
+    process of ``autograde``, whose workers import nbgrader as a whole), and only before
+    anything imported nbgrader."""
+    import importlib.util
+
+    if "nbgrader" in sys.modules:
+        return
+    spec = importlib.util.find_spec("nbgrader")
+    if spec is None or not spec.submodule_search_locations:
+        return
+    sys.modules["nbgrader"] = importlib.util.module_from_spec(spec)  # not executed
+    from nbgrader._version import __version__
+
+    sys.modules["nbgrader"].__version__ = __version__
+
+
 def put_own_scripts_on_path() -> None:
     """nbgrader's gradebook runs the ``alembic`` command: find it next to this interpreter."""
     scripts = str(Path(sys.executable).parent)
@@ -210,7 +230,9 @@ def parse_shard(text: str | None) -> tuple[int, int] | None:
     return k, n
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, own_process: bool = False) -> int:
+    """Run one command (``own_process``: this process runs nothing else, as with ``python -m
+    grader.course``)."""
     parser = argparse.ArgumentParser(description="Instructor commands of the course.")
     parser.add_argument("command", choices=list(COMMANDS))
     parser.add_argument(
@@ -251,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     command = importlib.import_module(f"grader.commands.{COMMANDS[args.command]}")
     if args.command == "autograde":
         command.prepare()  # the first worker starts while this process reads the course
+        if own_process:
+            nbgrader_without_server_extensions()
     from sqlalchemy.exc import SAWarning
 
     warnings.filterwarnings("ignore", category=SAWarning)  # nbgrader's, on a failed submission
@@ -283,4 +307,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(own_process=True))

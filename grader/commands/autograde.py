@@ -20,14 +20,15 @@ import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 from subprocess import Popen
+from typing import TYPE_CHECKING
 
 from grader import autograde as engine
-from grader.backups import backup_gradebook
-from grader.catalogue import CatalogueError
 from grader.commands import shown, write_atomically
 from grader.course import GRADER, Course, default_jobs
-from grader.ledger import Ledger
 from grader.verdicts import Status
+
+if TYPE_CHECKING:
+    from grader.ledger import Ledger
 
 _started: Popen | None = None  # the first worker, started before the course is read
 
@@ -134,6 +135,8 @@ def _ready(course: Course, assignment: str, students: list[str]) -> bool:
     import nbformat
     from nbgrader.api import MissingEntry
 
+    from grader.catalogue import CatalogueError
+
     with course.gradebook() as gb:
         try:
             gb.find_assignment(assignment)
@@ -188,6 +191,9 @@ def run(
 
 
 def _run(course, assignment, only, jobs, shard, regrade, live) -> int:
+    from grader.backups import backup_gradebook
+    from grader.ledger import Ledger
+
     students = course.submitted_students(assignment)
     if only:
         students = [s for s in students if s in only]
