@@ -443,6 +443,11 @@ def main(argv: list[str] | None = None) -> int:
         sections.append(
             speed_table(numerics.speed(batches, runs, rng, max_calls=max_calls), allocation)
         )
+        sections.append(
+            numerics.jacobian_speed_lines(
+                numerics.jacobian_speed(batches, runs, max_calls=max_calls)
+            )
+        )
         progress(f"accuracy, {samples} samples per regime")
         sections.append(accuracy_table(numerics.accuracy(samples, rng)))
     if not args.skip_grading:

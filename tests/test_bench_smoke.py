@@ -67,6 +67,19 @@ def test_speed_rows_for_both_functions_at_each_batch_size(smoke) -> None:
             assert float(row[2]) > 0 and float(row[3]) > 0, row
 
 
+def test_jacobian_rows_at_each_batch_size(smoke) -> None:
+    section = smoke["text"].split("**SE(3) Jacobian**", 1)
+    assert len(section) == 2, "no SE(3) Jacobian table"
+    table = rows(section[1].split("\n\n", 2)[1])
+    assert table.pop("batch"), "no header row"
+    found = [row for batch in table.values() for row in batch]
+    assert [r[0] for r in found] == ["1", "10", "100"], found
+    for row in found:
+        jacobian, exp, per_second, ratio = (float(c) for c in row[1:5])
+        assert jacobian > 0 and exp > 0 and per_second > 0, row
+        assert ratio == pytest.approx(jacobian / exp, rel=0.02, abs=0.01), row
+
+
 def test_accuracy_rows_for_every_regime_with_small_errors(smoke) -> None:
     table = rows(smoke["text"])
     for regime in ("tiny", "moderate", "near pi", "pi", "past pi"):
