@@ -303,7 +303,21 @@ def main(argv: list[str] | None = None, *, own_process: bool = False) -> int:
                 return 130
         else:
             status |= command.run(course, name)
+    if own_process and args.command == "autograde":
+        exit_now(status)
     return status
+
+
+def exit_now(status: int) -> None:
+    """End this process with ``status`` as ``sys.exit`` would, without the interpreter's
+    teardown of every module (most of a second after ``autograde``, which loads nbgrader,
+    nbconvert and SQLAlchemy): the exit handlers run and the output is flushed first."""
+    import atexit
+
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 if __name__ == "__main__":
