@@ -457,6 +457,8 @@ class Run:
         self.main = engine_for(course.coursedir.db_url)
         self.lock = threading.Lock()  # one commit at a time
         self.report_lock = threading.Lock()  # one report line at a time
+        self.ready = threading.Event()  # set: outcomes may be reported (``grade_all``)
+        self.ready.set()
         self.grading = grading_hash(course, assignment)
         staging = course.root / "grader" / STAGING
         sweep_staging(staging)
@@ -466,9 +468,11 @@ class Run:
         self.template = self.stage / "template.db"
         make_template(self.main, self.template, course.coursedir.course_id)
 
-    def grade_all(self, students: list[str]) -> None:
+    def grade_all(self, students: list[str], meanwhile: Callable[[], None] | None = None) -> None:
         """Grade ``students``: ``jobs`` slots, each with a worker process that grades one
-        submission after another (a worker that dies is replaced for the next one)."""
+        submission after another (a worker that dies is replaced for the next one).
+        ``meanwhile`` runs in this thread once the first submissions are handed over; no
+        outcome is reported (``on_done``) before it has returned."""
         queue = list(reversed(students))
         taken = threading.Lock()
         errors: list[BaseException] = []
@@ -501,9 +505,16 @@ class Run:
                 log.close()
 
         threads = [threading.Thread(target=slot, args=(n,)) for n in range(self.jobs)]
+        if meanwhile is not None:
+            self.ready.clear()
         try:
             for thread in threads:
                 thread.start()
+            try:
+                if meanwhile is not None:
+                    meanwhile()
+            finally:
+                self.ready.set()
             for thread in threads:
                 thread.join()
         except BaseException:
@@ -573,6 +584,7 @@ class Run:
                 reason = f"its grade could not be recorded: {type(error).__name__}: {error}"
                 outcome = Outcome(student, False, seconds, reason[:300])
         shutil.rmtree(work, ignore_errors=True)
+        self.ready.wait()
         with self.report_lock:
             self.on_done(outcome)
         return outcome

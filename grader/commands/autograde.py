@@ -78,8 +78,15 @@ class Report:
     """The autograde report of one run: a header and the entry of every submitted student."""
 
     def __init__(
-        self, course: Course, ledger: Ledger, sandboxed: bool, backup: Path | None
+        self,
+        course: Course,
+        ledger: Ledger,
+        sandboxed: bool,
+        backup: Path | None,
+        read: bool = True,
     ) -> None:
+        """The header, and with ``read`` the entry of every submitted student (else
+        ``read_students`` reads them)."""
         self.course, self.ledger = course, ledger
         with course.gradebook() as gb:
             assignments = {a.name for a in gb.assignments}
@@ -89,8 +96,14 @@ class Report:
             "sandbox": sandboxed,
             "backup": str(backup) if backup else None,
             "unknown_assignments": unknown_assignments(course, assignments),
-            "students": {s: ledger.report_entry(s) for s in ledger.submitted()},
+            "students": {},
         }
+        if read:
+            self.read_students()
+
+    def read_students(self) -> None:
+        """The entry of every submitted student, as the ledger has it (its files inspected)."""
+        self.data["students"] = {s: self.ledger.report_entry(s) for s in self.ledger.submitted()}
 
     def update(self, student: str) -> dict:
         entry = self.ledger.report_entry(student)
@@ -219,12 +232,18 @@ def _run(course, assignment, only, jobs, shard, regrade, live) -> int:
         if regrade or not entry.graded or entry.marker.get("grading_hash") != current:
             todo.append(student)
     jobs = max(1, min(jobs or default_jobs(), len(todo) or 1))
-    report = Report(course, ledger, sandboxed, backup)
+    report = Report(course, ledger, sandboxed, backup, read=False)
+
+    def first_report() -> None:
+        """The report before any grade of this run (while the first is graded)."""
+        report.read_students()
+        report.write()
+
     for student, folder in report.data["unknown_assignments"]:
         print(f"warning: {student}: folder {folder!r} is not an assignment of the course")
     if not students:
         print(f"no submissions under {course.folder('submitted')}/<student>/{assignment}/")
-        report.write()
+        first_report()
         return 0
     skipped = len(students) - len(todo)
     print(
@@ -236,7 +255,8 @@ def _run(course, assignment, only, jobs, shard, regrade, live) -> int:
         ),  # fmt: skip
         flush=True,
     )
-    report.write()
+    if not todo:
+        first_report()
     broken: list[tuple[str, str]] = []
     progress = engine.Progress(len(todo), jobs, live=live)
 
@@ -261,7 +281,8 @@ def _run(course, assignment, only, jobs, shard, regrade, live) -> int:
 
     try:
         if todo:
-            engine.Run(course, assignment, jobs, done, started=_take_started()).grade_all(todo)
+            run = engine.Run(course, assignment, jobs, done, started=_take_started())
+            run.grade_all(todo, meanwhile=first_report)
     finally:
         progress.close()
     report.finish()
