@@ -266,3 +266,56 @@ def test_progress_on_a_terminal_is_a_live_bar() -> None:
     text = out.getvalue()
     assert "[1/4] alice: graded" in text and "[2/4] bob: COULD NOT BE GRADED" in text
     assert "2/4" in text and "1 failed" in text and "grading" in text
+
+
+# A worker that answers at once (its grading failed) and, told to end (stdin closed), would
+# take half a minute to exit.
+FAKE_WORKER = """
+import json, sys, time
+for line in sys.stdin:
+    job = json.loads(line)
+    open(job["result"], "w").write(json.dumps({"success": False, "reason": "fake grading"}))
+    print(json.dumps({"done": job["student"]}), flush=True)
+time.sleep(30)
+"""
+
+
+def test_a_run_reports_no_outcome_before_its_meanwhile_and_ends_its_idle_worker(
+    tmp_path: Path,
+) -> None:
+    import subprocess
+    import threading
+    import time
+
+    course = course_stub(tmp_path)
+    for student in ("s1", "s2"):
+        (tmp_path / "submitted" / student / "a").mkdir(parents=True)
+    worker = subprocess.Popen(
+        [sys.executable, "-c", FAKE_WORKER],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        bufsize=1,
+    )
+    happened: list[str] = []
+    run = autograde.Run.__new__(autograde.Run)  # without a gradebook: nothing is committed
+    run.course, run.assignment, run.jobs = course, "a", 1
+    run.on_done = lambda outcome: happened.append(f"{outcome.student}: {outcome.reason}")
+    run.started, run.main = worker, SimpleNamespace(dispose=lambda: None)
+    run.lock, run.report_lock, run.ready = threading.Lock(), threading.Lock(), threading.Event()
+    run.ready.set()
+    run.grading, run.stage = "hash", tmp_path / "stage"
+    run.stage.mkdir()
+    run.template = run.stage / "template.db"
+    run.template.write_bytes(b"")
+
+    def meanwhile() -> None:
+        time.sleep(1.0)  # the worker has answered for s1 long before this returns
+        happened.append("meanwhile")
+
+    start = time.monotonic()
+    run.grade_all(["s1", "s2"], meanwhile=meanwhile)
+    assert happened == ["meanwhile", "s1: fake grading", "s2: fake grading"]
+    assert worker.returncode is not None  # ended, not left behind
+    assert time.monotonic() - start < 15  # not waited for (it would take 30 s)
+    assert not run.stage.exists()

@@ -129,3 +129,40 @@ def test_no_grader_module_names_an_assignment(folder: Path) -> None:
         if name in path.read_text()
     ]
     assert found == []
+
+
+def _modules_after(code: str) -> set[str]:
+    """The modules loaded in a fresh interpreter after ``code``."""
+    import json
+    import subprocess
+    import sys
+
+    script = f"import json, sys\n{code}\nprint(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run(
+        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return set(json.loads(out.stdout.splitlines()[-1]))
+
+
+def test_the_autograde_command_starts_its_worker_before_loading_nbgrader() -> None:
+    # what course.main imports before command.prepare() starts the first worker
+    loaded = _modules_after("import grader.course, grader.commands.autograde")
+    assert {"grader.autograde", "grader.commands.autograde"} <= loaded
+    heavy = {"nbgrader", "sqlalchemy", "nbformat", "numpy", "grader.ledger"}
+    assert heavy & loaded == set()
+
+
+def test_the_grading_process_reads_the_gradebook_without_nbgraders_server_extensions() -> None:
+    code = (
+        "from grader.course import nbgrader_without_server_extensions as light\n"
+        "light()\n"
+        "import nbgrader, nbgrader.api, nbgrader.coursedir\n"
+        "from nbgrader._version import __version__\n"
+        "assert nbgrader.__version__ == __version__, nbgrader.__version__"
+    )
+    loaded = _modules_after(code)
+    assert {"nbgrader.api", "nbgrader.coursedir"} <= loaded
+    assert not any(m.startswith("nbgrader.server_extensions") for m in loaded)
+    assert "nbgrader.apps" not in loaded
+    # without it, nbgrader's package loads its server extensions (what the light import saves)
+    assert "nbgrader.server_extensions.formgrader" in _modules_after("import nbgrader.api")
