@@ -268,7 +268,13 @@ def test_reference_exp_agrees_with_mpmath_expm() -> None:
             assert err < mpmath.mpf(10) ** -40 * max(1, size), (kind, axis, tau, size)
 
 
-def test_exp_se3_matches_mpmath(record_property) -> None:
+@pytest.fixture(scope="module")
+def exact_exp() -> dict[tuple, tuple[mpmath.matrix, list]]:
+    """``mp_exp_se3`` of every case's twist, made once for the tests of exp and log below."""
+    return {case: mp_exp_se3(twist(*case)) for case in CASES}
+
+
+def test_exp_se3_matches_mpmath(exact_exp, record_property) -> None:
     xis = np.array([twist(*c) for c in CASES] + PURE_TRANSLATIONS)
     labels = CASES + [
         ("pure translation", "-", 0.0, float(np.linalg.norm(x))) for x in PURE_TRANSLATIONS
@@ -276,7 +282,7 @@ def test_exp_se3_matches_mpmath(record_property) -> None:
     T = exp_se3(xis)
     worst: dict[str, list[float]] = {}
     for i, (kind, axis, tau, size) in enumerate(labels):
-        R_ref, p_ref = mp_exp_se3(xis[i])
+        R_ref, p_ref = exact_exp[labels[i]] if i < len(CASES) else mp_exp_se3(xis[i])
         assert np.array_equal(T[i, 3], [0.0, 0.0, 0.0, 1.0]), "bottom row not exact"
         err_R = frobenius(T[i, :3, :3], R_ref)
         err_p = dist(T[i, :3, 3], p_ref) / max(1.0, float(np.linalg.norm(xis[i, :3])))
@@ -295,22 +301,24 @@ def test_exp_se3_matches_mpmath(record_property) -> None:
 # ----------------------------------------------------------------------------------------------
 
 
-def _log_inputs() -> tuple[np.ndarray, list]:
-    """The float64 roundings of the exact ``exp`` of every case (the inputs of the log)."""
+@pytest.fixture(scope="module")
+def log_cases(exact_exp) -> tuple[np.ndarray, list, list]:
+    """The float64 roundings of the exact ``exp`` of every case (the inputs of the log), their
+    labels and their true logarithms (``mp_log_se3``), made once for the tests below."""
     Ts, labels = [], []
     for case in CASES:
-        R, p = mp_exp_se3(twist(*case))
+        R, p = exact_exp[case]
         Ts.append(rounded_transform(R, p))
         labels.append(case)
-    return np.array(Ts), labels
+    return np.array(Ts), labels, [mp_log_se3(T) for T in Ts]
 
 
-def test_log_se3_matches_mpmath(record_property) -> None:
-    Ts, labels = _log_inputs()
+def test_log_se3_matches_mpmath(log_cases, record_property) -> None:
+    Ts, labels, refs = log_cases
     xi = log_se3(Ts)
     worst: dict[str, list[float]] = {}
     for i, (kind, axis, tau, size) in enumerate(labels):
-        v_ref, w_ref, p = mp_log_se3(Ts[i])
+        v_ref, w_ref, p = refs[i]
         t_ref = mp_norm(w_ref)
         v, w = xi[i, :3], xi[i, 3:]
         assert np.linalg.norm(w) <= math.pi * (1 + 1e-15)
@@ -336,11 +344,11 @@ def test_log_se3_matches_mpmath(record_property) -> None:
     print("log_se3 worst (rotation, translation, relative rotation below 1e-6):", worst)
 
 
-def test_reference_log_is_a_logarithm() -> None:
+def test_reference_log_is_a_logarithm(log_cases) -> None:
     """``expm`` of the reference twist gives back ``[[Q, p], [0, 1]]`` (a sample)."""
-    Ts, labels = _log_inputs()
+    Ts, labels, refs = log_cases
     for i in range(0, len(labels), 37):
-        v_ref, w_ref, p = mp_log_se3(Ts[i])
+        v_ref, w_ref, p = refs[i]
         Q = mp_polar(Ts[i, :3, :3])
         with mpmath.workdps(DPS + 10):
             E = mpmath.expm(mp_twist_matrix(v_ref, w_ref))
@@ -403,20 +411,20 @@ def test_the_two_twists_at_pi() -> None:
 
 
 @pytest.mark.parametrize("noise", [1e-12, 1e-10, 1e-8])
-def test_log_se3_of_noisy_transform_within_ten_times_the_noise(noise: float) -> None:
+def test_log_se3_of_noisy_transform_within_ten_times_the_noise(log_cases, noise: float) -> None:
     rng = np.random.default_rng(13)
+    Ts, labels, refs = log_cases
     picks = [c for c in CASES if c[2] in (0.0, 1e-8, 1e-3, 1.0, 3.0, math.pi - 1e-4, 4.0)]
     worst = 0.0
     for kind, axis, tau, size in picks:
-        xi0 = twist(kind, axis, tau, size)
-        R, p = mp_exp_se3(xi0)
-        T = rounded_transform(R, p)
+        index = labels.index((kind, axis, tau, size))
+        T = Ts[index].copy()
         N = rng.normal(size=(3, 3))
         T[:3, :3] += noise * N / np.abs(N).max()
-        e = float(np.abs(T[:3, :3] - rounded_transform(R, p)[:3, :3]).max())
+        e = float(np.abs(T[:3, :3] - Ts[index, :3, :3]).max())
         xi = log_se3(T)
         # the principal twist of the noise-free motion: at tau > pi the angle is 2 pi - tau
-        v_ref, w_ref, _ = mp_log_se3(rounded_transform(R, p))
+        v_ref, w_ref, _ = refs[index]
         err_w = dist(xi[3:], w_ref)
         err_v = dist(xi[:3], v_ref) / max(1.0, mp_norm(v_ref))
         worst = max(worst, err_w / e, err_v / e)
