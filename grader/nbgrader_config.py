@@ -131,7 +131,7 @@ if os.environ.get("SO3_CALL_TIME_LIMIT"):
 if os.environ.get("SO3_KERNEL_NAME"):
     c.Execute.kernel_name = os.environ["SO3_KERNEL_NAME"]
 
-# Broken and hostile submissions (see safeguards.py): before grading, missing released cells are
+# Broken and hostile submissions (see preprocessors.py): before grading, missing released cells are
 # put back and known cells get their released metadata (RestoreCells), then nbgrader restores
 # the instructor's source of every locked cell from the gradebook (OverwriteCells). Execution
 # never credits a cell after the kernel died and keeps at most SO3_MAX_OUTPUT characters of
@@ -160,7 +160,7 @@ c.Autograde.autograde_preprocessors = [
 ]
 c.RestoreCells.release_directory = str(ROOT / "grader" / "release")
 # The catalogues are read from the assignment folders; what grading found (verdicts, faults) is
-# recorded per submitted notebook under grader/reports/records/ (see safeguards.record_path).
+# recorded per submitted notebook under grader/reports/records/ (see records.record_path).
 for name in ("ProvideInputs", "CompareResults"):
     c[name].source_directory = str(ROOT / "notebooks")
 RECORDS = GRADER / "reports" / "records"

@@ -356,7 +356,7 @@ def test_the_kernel_drops_output_beyond_its_cap_before_sending_it(
 ) -> None:
     """A cell that prints 100 MB, writes to stderr, displays 5 MB and ends in a 10 MB value:
     the grading process receives the first OUTPUT_CAP characters (stream, display and result
-    output counted together, as safeguards.SafeExecute counts them) and one notice; the next
+    output counted together, as preprocessors.SafeExecute counts them) and one notice; the next
     cell has its own allowance."""
     monkeypatch.setenv("GRADER_SANDBOX_OUTPUT_CHARS", str(OUTPUT_CAP))
     session = Kernel(sandbox_config, tmp_path)

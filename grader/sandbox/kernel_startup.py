@@ -15,7 +15,7 @@
 # display and result output in one cell (counted as the grading process counts them), the rest
 # is dropped here, in the kernel, before it is sent: printing a lot then costs the kernel little
 # time, and the grading process receives at most that much per cell. The grading process keeps
-# its own, smaller cap (safeguards.SafeExecute); code that removes this one only makes its own
+# its own, smaller cap (preprocessors.SafeExecute); code that removes this one only makes its own
 # grading slower.
 #
 # If anything here fails, the kernel exits (status 3) instead of running without the block.

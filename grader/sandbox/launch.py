@@ -60,7 +60,7 @@ process's other settings, only those of ``PASSED_SETTINGS`` reach the kernel
 When the kernel reaches one of these bounds (scratch full, output to its standard streams cut,
 wall-clock limit), the launcher says so on stderr and in ``<connection file>.sandbox`` (JSON,
 ``{"findings": [{"kind": ..., "text": ...}], ...}``), which the grading process
-(``grader/safeguards.py``) reads into the submission's report.
+(``grader/preprocessors.py``, ``SafeExecute``) reads into the submission's report.
 
 Only the standard library is used: this runs in the grading process's interpreter (the filter
 is compiled in a separate process, by the system interpreter).
