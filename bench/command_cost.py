@@ -7,8 +7,9 @@ included), ``course.py autograde so3-exp-log --student <one> --jobs 1 --regrade`
 itself is the time the command prints for the submission (the worker's, from the job handed
 over to its answer; it includes what is left of the worker's own start, which runs beside the
 grading process's from the first line); the rest is what the command costs around it: imports,
-the gradebook backup, the states of the class, the autograde report. Then ``python -X importtime -c 'import
-<module>'`` for each command module gives the cumulative import time of that module alone.
+the gradebook backup, the states of the class, the autograde report. Then
+``python -X importtime -c 'import <module>'`` for each command module gives the cumulative
+import time of that module alone.
 
     .venv/bin/python -m bench.command_cost [--class-size N] [--before CHECKOUT]
 
