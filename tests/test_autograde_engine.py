@@ -69,17 +69,27 @@ def test_the_shards_split_the_class_into_disjoint_shares(students: list[str], n:
     assert max(sizes) - min(sizes) <= 1
 
 
-def gradebook_with_one_cell(path: Path) -> str:
-    """An SQLite gradebook with assignment a (notebook nb, grade cell g1 of 2 points) and
-    student s; returns its URL."""
-    url = f"sqlite:///{path}"
-    with Gradebook(url, COURSE) as gb:
-        gb.add_assignment("a")
-        gb.add_notebook("nb", "a")
-        gb.add_grade_cell("g1", "nb", "a", max_score=2, cell_type="code")
-        gb.add_grade_cell("g2", "nb", "a", max_score=1, cell_type="code")
-        gb.add_student("s")
-    return url
+@pytest.fixture(scope="module")
+def one_cell_gradebook(tmp_path_factory) -> Path:
+    """An SQLite gradebook with assignment a (notebook nb, grade cells g1 of 2 points and g2 of
+    1) and student s, made once by nbgrader (a new gradebook costs nbgrader an ``alembic``
+    process) and copied by the tests."""
+    path = tmp_path_factory.mktemp("gradebook") / "one-cell.db"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+        with Gradebook(f"sqlite:///{path}", COURSE) as gb:
+            gb.add_assignment("a")
+            gb.add_notebook("nb", "a")
+            gb.add_grade_cell("g1", "nb", "a", max_score=2, cell_type="code")
+            gb.add_grade_cell("g2", "nb", "a", max_score=1, cell_type="code")
+            gb.add_student("s")
+    return path
+
+
+def gradebook_with_one_cell(made: Path, path: Path) -> str:
+    """A copy of the gradebook ``made`` (``one_cell_gradebook``) at ``path``; returns its URL."""
+    shutil.copyfile(made, path)
+    return f"sqlite:///{path}"
 
 
 def graded_copy(template: Path, path: Path, scores: dict[str, float]) -> str:
@@ -107,13 +117,13 @@ def scores_of(url: str) -> dict[str, tuple]:
 
 
 def test_the_private_template_has_the_courses_schema_version_without_a_subprocess(
-    tmp_path: Path, monkeypatch
+    one_cell_gradebook: Path, tmp_path: Path, monkeypatch
 ) -> None:
     """A worker's private gradebook: nbgrader's schema, the course gradebook's alembic version
     (nbgrader would run ``alembic heads`` to find it), the structure rows, no submission."""
     import nbgrader.api
 
-    main_url = gradebook_with_one_cell(tmp_path / "main.db")
+    main_url = gradebook_with_one_cell(one_cell_gradebook, tmp_path / "main.db")
     main = engine_for(main_url)
 
     def no_subprocess(*args, **kwargs):
@@ -133,9 +143,9 @@ def test_the_private_template_has_the_courses_schema_version_without_a_subproces
 
 
 def test_merge_replaces_the_submission_in_one_transaction_and_keeps_manual_marks(
-    tmp_path: Path,
+    one_cell_gradebook: Path, tmp_path: Path
 ) -> None:
-    main_url = gradebook_with_one_cell(tmp_path / "main.db")
+    main_url = gradebook_with_one_cell(one_cell_gradebook, tmp_path / "main.db")
     main = engine_for(main_url)
     template = tmp_path / "template.db"
     make_template(main, template, COURSE)
@@ -156,8 +166,10 @@ def test_merge_replaces_the_submission_in_one_transaction_and_keeps_manual_marks
         assert gb.find_submission("a", "s").score == 0.5  # the manual score counts
 
 
-def test_a_merge_that_fails_half_way_leaves_the_old_grade(tmp_path: Path, monkeypatch) -> None:
-    main_url = gradebook_with_one_cell(tmp_path / "main.db")
+def test_a_merge_that_fails_half_way_leaves_the_old_grade(
+    one_cell_gradebook: Path, tmp_path: Path, monkeypatch
+) -> None:
+    main_url = gradebook_with_one_cell(one_cell_gradebook, tmp_path / "main.db")
     main = engine_for(main_url)
     template = tmp_path / "template.db"
     make_template(main, template, COURSE)
@@ -198,8 +210,10 @@ def pending_results(place: Places, submission_id: str, text: str) -> None:
     (pending.records / "nb.json").write_text(text)
 
 
-def test_recovery_finishes_a_recorded_commit_and_drops_an_unrecorded_one(tmp_path: Path) -> None:
-    main_url = gradebook_with_one_cell(tmp_path / "main.db")
+def test_recovery_finishes_a_recorded_commit_and_drops_an_unrecorded_one(
+    one_cell_gradebook: Path, tmp_path: Path
+) -> None:
+    main_url = gradebook_with_one_cell(one_cell_gradebook, tmp_path / "main.db")
     main = engine_for(main_url)
     template = tmp_path / "template.db"
     make_template(main, template, COURSE)
