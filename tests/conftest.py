@@ -1,6 +1,7 @@
 """Test tiers: `make check` runs the tests not marked slow (lint and unit tests; its time is in
 the README); `make test` runs everything. Modules that build the book, execute notebooks or start
-sandboxed kernels are slow as a whole. Fixtures shared by test modules are defined here.
+sandboxed kernels are slow as a whole; so are the few 50-digit sweeps of the reference over every
+regime (marked in their modules). Fixtures shared by test modules are defined here.
 
 Scheduling (`make test`: pytest-xdist, `--dist loadgroup --no-loadscope-reorder`): every module
 is one xdist group, so it stays on one worker and its module-scoped fixtures run once; the
@@ -17,6 +18,9 @@ from pathlib import Path
 
 import pytest
 
+# Before any test module imports nbformat: the package grader keeps jsonschema from compiling
+# grammars for string formats nothing here validates (grader/__init__.py; seconds per process).
+import grader  # noqa: F401
 from tests.postgres import Cluster, PostgresMissingError, running_cluster
 
 SLOW_MODULES = {"test_book.py", "test_derivations.py", "test_sandbox.py"}

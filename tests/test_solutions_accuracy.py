@@ -414,6 +414,7 @@ def noisy_rotations(draw) -> tuple[np.ndarray, float, float]:
     return Q0 @ (np.eye(3) + eps * S), tau, eps
 
 
+@pytest.mark.slow  # a 50-digit sweep of every regime: in make test, not make check
 @settings(max_examples=300, deadline=None, derandomize=os.environ.get("CI") == "true")
 @given(noisy_rotations())
 def test_log_of_noisy_rotation_is_log_of_polar_factor(case) -> None:

@@ -274,6 +274,7 @@ def exact_exp() -> dict[tuple, tuple[mpmath.matrix, list]]:
     return {case: mp_exp_se3(twist(*case)) for case in CASES}
 
 
+@pytest.mark.slow  # a 50-digit sweep of every regime: in make test, not make check
 def test_exp_se3_matches_mpmath(exact_exp, record_property) -> None:
     xis = np.array([twist(*c) for c in CASES] + PURE_TRANSLATIONS)
     labels = CASES + [
@@ -313,6 +314,7 @@ def log_cases(exact_exp) -> tuple[np.ndarray, list, list]:
     return np.array(Ts), labels, [mp_log_se3(T) for T in Ts]
 
 
+@pytest.mark.slow  # a 50-digit sweep of every regime: in make test, not make check
 def test_log_se3_matches_mpmath(log_cases, record_property) -> None:
     Ts, labels, refs = log_cases
     xi = log_se3(Ts)
@@ -344,6 +346,7 @@ def test_log_se3_matches_mpmath(log_cases, record_property) -> None:
     print("log_se3 worst (rotation, translation, relative rotation below 1e-6):", worst)
 
 
+@pytest.mark.slow  # a 50-digit sweep of every regime: in make test, not make check
 def test_reference_log_is_a_logarithm(log_cases) -> None:
     """``expm`` of the reference twist gives back ``[[Q, p], [0, 1]]`` (a sample)."""
     Ts, labels, refs = log_cases
@@ -410,6 +413,7 @@ def test_the_two_twists_at_pi() -> None:
                     assert err([-a for a in v], [-x for x in w]) < tiny
 
 
+@pytest.mark.slow  # a 50-digit sweep of every regime: in make test, not make check
 @pytest.mark.parametrize("noise", [1e-12, 1e-10, 1e-8])
 def test_log_se3_of_noisy_transform_within_ten_times_the_noise(log_cases, noise: float) -> None:
     rng = np.random.default_rng(13)
