@@ -29,19 +29,8 @@ from nbclient import NotebookClient
 from nbgrader.api import Gradebook
 
 from grader.catalogue import Assignment
-from grader.course import load_config
+from grader.course import SETTINGS, load_config
 from grader.kernel.grading import INPUTS_FILE
-
-# The course's settings (grader/nbgrader_config.py) this process's environment must not pass
-# on: the benchmark grades with the course's defaults.
-COURSE_SETTINGS = (
-    "SO3_GRADEBOOK_URL",
-    "SO3_SANDBOX",
-    "SO3_KERNEL_NAME",
-    "SO3_CELL_TIMEOUT",
-    "SO3_OUTPUT_TIMEOUT",
-    "SO3_CALL_TIME_LIMIT",
-)
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
@@ -57,7 +46,7 @@ def _env(sandbox: bool | None = None) -> dict[str, str]:
     gradebook in the copy; the sandbox as configured, or SO3_SANDBOX=1/0), Python warnings off,
     this interpreter's scripts (nbgrader, alembic) first on the PATH."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    for name in COURSE_SETTINGS:
+    for name in SETTINGS:  # the course's defaults
         env.pop(name, None)
     if sandbox is not None:
         env["SO3_SANDBOX"] = "1" if sandbox else "0"

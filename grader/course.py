@@ -61,6 +61,17 @@ if TYPE_CHECKING:
 
 GRADER = Path(__file__).resolve().parent
 SQLITE_WAIT_SECONDS = 120  # how long a writer waits for another's SQLite lock
+# The settings of grading that nbgrader_config.py reads from the environment (gradebook, sandbox,
+# kernel, clock limits): what the tests and the benchmarks remove from their environment to grade
+# with the course's defaults.
+SETTINGS = (
+    "SO3_GRADEBOOK_URL",
+    "SO3_SANDBOX",
+    "SO3_KERNEL_NAME",
+    "SO3_CELL_TIMEOUT",
+    "SO3_OUTPUT_TIMEOUT",
+    "SO3_CALL_TIME_LIMIT",
+)
 # command -> its module under grader/commands/
 COMMANDS = {
     "release": "release",

@@ -15,20 +15,14 @@ from pathlib import Path
 
 import nbformat
 
+from grader.course import SETTINGS
 from grader.selfcheck import answer_cells
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
 # The course's settings (grader/nbgrader_config.py) that the tests' own environment must not
 # change: a test that wants one sets it (course_env(SO3_CELL_TIMEOUT="30")).
-COURSE_SETTINGS = (
-    "SO3_GRADEBOOK_URL",
-    "SO3_SANDBOX",
-    "SO3_KERNEL_NAME",
-    "SO3_CELL_TIMEOUT",
-    "SO3_OUTPUT_TIMEOUT",
-    "SO3_CALL_TIME_LIMIT",
-)
+COURSE_SETTINGS = SETTINGS
 
 # What grading writes under grader/ and under solutions/: never copied into a fresh course.
 GENERATED = shutil.ignore_patterns(
