@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike
 from solutions.se3 import (
     BOTTOM_ROW_TOL,
     JACOBIAN_SERIES_MAX_ANGLE_SQ,
+    _angles,
     _check_homogeneous,
     _check_rotation,
     _vectors,
@@ -57,7 +58,6 @@ from solutions.so3 import (
     _as_real_array,
     _at,
     _raise_non_finite,
-    _stable_norm,
     exp_so3,
     log_so3,
 )
@@ -180,14 +180,7 @@ def _coefficients(w: FloatArray, inverse: bool) -> tuple[FloatArray, ...]:
     ``solutions.se3._coefficients``, computed by the same operations (the same bits).
     """
     x, y, z = w
-    with np.errstate(over="ignore"):
-        t2 = x * x
-        t2 += y * y
-        t2 += z * z
-    tau = np.sqrt(t2)
-    if not tau.max(initial=0.0) < np.inf:
-        huge = ~np.isfinite(tau)
-        tau[huge] = _stable_norm(x[huge], y[huge], z[huge])
+    t2, tau = _angles(w)
     h = 0.5 * tau
     with np.errstate(invalid="ignore", divide="ignore"):
         s = np.sin(h)

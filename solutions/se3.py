@@ -108,14 +108,9 @@ def _cross(
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-def _coefficients(w: FloatArray, inverse: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(a, beta, gamma)`` with ``J_l(w) = I + beta [a]x + gamma [a]x**2`` (or ``J_l(w)**-1``
-    if ``inverse``) for rotation vectors given as rows ``w`` of shape ``(3, n)``.
-
-    Where ``tau**2 < JACOBIAN_SERIES_MAX_ANGLE_SQ``: ``a = w`` and the series of ``B, C`` (or
-    ``-1/2, D``); elsewhere ``a = w/tau`` and ``b = sin(h)**2/h``, ``c = 1 - sin(h) cos(h)/h``
-    (or ``-h``, ``1 - h/tan(h)``), ``h = tau/2``. ``tau`` is overflow-safe.
-    """
+def _angles(w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(|w|**2, |w|)`` of rotation vectors given as rows ``w`` of shape ``(3, n)``; ``|w|`` is
+    overflow-safe (where ``|w|**2`` overflows, ``|w|`` comes from ``_stable_norm``)."""
     x, y, z = w
     with np.errstate(over="ignore"):
         t2 = x * x
@@ -125,6 +120,19 @@ def _coefficients(w: FloatArray, inverse: bool) -> tuple[FloatArray, FloatArray,
     if not tau.max(initial=0.0) < np.inf:
         huge = ~np.isfinite(tau)
         tau[huge] = _stable_norm(x[huge], y[huge], z[huge])
+    return t2, tau
+
+
+def _coefficients(w: FloatArray, inverse: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(a, beta, gamma)`` with ``J_l(w) = I + beta [a]x + gamma [a]x**2`` (or ``J_l(w)**-1``
+    if ``inverse``) for rotation vectors given as rows ``w`` of shape ``(3, n)``.
+
+    Where ``tau**2 < JACOBIAN_SERIES_MAX_ANGLE_SQ``: ``a = w`` and the series of ``B, C`` (or
+    ``-1/2, D``); elsewhere ``a = w/tau`` and ``b = sin(h)**2/h``, ``c = 1 - sin(h) cos(h)/h``
+    (or ``-h``, ``1 - h/tan(h)``), ``h = tau/2``. ``tau`` is overflow-safe.
+    """
+    x, y, z = w
+    t2, tau = _angles(w)
     h = 0.5 * tau
     with np.errstate(invalid="ignore", divide="ignore"):
         if inverse:
