@@ -47,6 +47,7 @@ from solutions import (
     right_jacobian_se3,
     right_jacobian_se3_inv,
 )
+from tests.oracles import mp_polar
 
 FD_DPS = 80
 DPS = 50
@@ -357,19 +358,6 @@ def test_inverse_bound_near_two_pi_is_conditioning() -> None:
 # ----------------------------------------------------------------------------------------------
 # plus, minus, interpolation
 # ----------------------------------------------------------------------------------------------
-
-
-def mp_polar(R: np.ndarray) -> mpmath.matrix:
-    """Orthogonal polar factor of a float64 (or mpmath) 3x3 matrix, 60 digits."""
-    with mpmath.workdps(DPS + 10):
-        X = mpmath.matrix([[mpmath.mpf(R[i, j]) for j in range(3)] for i in range(3)])
-        for _ in range(60):
-            Y = (X + (X**-1).T) / 2
-            done = mpmath.mnorm(Y - X, "f") < mpmath.mpf(10) ** (-(DPS + 5))
-            X = Y
-            if done:
-                return X
-        raise AssertionError("polar iteration did not converge")
 
 
 def mp_log(T: mpmath.matrix) -> list:

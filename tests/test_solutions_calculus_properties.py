@@ -36,19 +36,9 @@ from solutions import (
     right_jacobian_se3_inv,
     right_jacobian_so3_inv,
 )
+from tests.oracles import np_hat, np_twist
 
 SETTINGS = settings(max_examples=25, deadline=None, derandomize=os.environ.get("CI") == "true")
-
-
-def np_hat(w: np.ndarray) -> np.ndarray:
-    x, y, z = w
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def np_twist(xi: np.ndarray) -> np.ndarray:
-    X = np.zeros((4, 4))
-    X[:3, :3], X[:3, 3] = np_hat(xi[3:]), xi[:3]
-    return X
 
 
 def np_adjoint(T: np.ndarray) -> np.ndarray:

@@ -36,6 +36,7 @@ from scipy.linalg import expm
 ROOT = Path(__file__).resolve().parents[1]
 
 from solutions import exp_se2, exp_se3, log_se2, log_se3  # noqa: E402
+from tests.oracles import mp_polar  # noqa: E402
 
 DPS = 50
 SERIES_DPS = 70
@@ -109,19 +110,6 @@ def mp_twist_matrix(v: list, w: list) -> mpmath.matrix:
             M[i, j] = W[i, j]
         M[i, 3] = v[i]
     return M
-
-
-def mp_polar(R: np.ndarray) -> mpmath.matrix:
-    """Orthogonal polar factor of a float64 3x3 matrix (its nearest rotation), 60 digits."""
-    with mpmath.workdps(DPS + 10):
-        X = mpmath.matrix([[_mp(R[i, j]) for j in range(3)] for i in range(3)])
-        for _ in range(60):
-            Y = (X + (X**-1).T) / 2
-            done = mpmath.mnorm(Y - X, "f") < mpmath.mpf(10) ** (-(DPS + 5))
-            X = Y
-            if done:
-                return X
-        raise AssertionError("polar iteration did not converge")
 
 
 def mp_log_so3(Q: mpmath.matrix) -> tuple[list, bool]:

@@ -33,21 +33,11 @@ from solutions import (
     vee_se2,
     vee_se3,
 )
+from tests.oracles import np_hat, np_twist
 
 # Per test, not as a profile, so that the settings of the other test modules stay theirs; in CI
 # the examples are derandomized (a landing run must not depend on luck).
 SETTINGS = settings(max_examples=100, deadline=None, derandomize=os.environ.get("CI") == "true")
-
-
-def np_hat(w: np.ndarray) -> np.ndarray:
-    x, y, z = w
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def np_twist(xi: np.ndarray) -> np.ndarray:
-    X = np.zeros((4, 4))
-    X[:3, :3], X[:3, 3] = np_hat(xi[3:]), xi[:3]
-    return X
 
 
 def np_twist2(xi: np.ndarray) -> np.ndarray:
