@@ -20,9 +20,6 @@ from grader.selfcheck import answer_cells
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "so3-exp-log"
-# The course's settings (grader/nbgrader_config.py) that the tests' own environment must not
-# change: a test that wants one sets it (course_env(SO3_CELL_TIMEOUT="30")).
-COURSE_SETTINGS = SETTINGS
 
 # What grading writes under grader/ and under solutions/: never copied into a fresh course.
 GENERATED = shutil.ignore_patterns(
@@ -122,7 +119,7 @@ def course_env(**settings: str) -> dict[str, str]:
     """This environment without the course's settings (its defaults apply: SQLite gradebook in
     the copy, the sandbox on), Python's warnings off, plus ``settings``."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    for name in COURSE_SETTINGS:
+    for name in SETTINGS:
         env.pop(name, None)
     return {**env, **settings}
 

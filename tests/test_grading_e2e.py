@@ -16,7 +16,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from tests.assignments import ASSIGNMENTS, mistakes, stated_total
+from tests.assignments import ASSIGNMENTS, stated_total
 from tests.batch import (
     BLANK,
     BROKEN,
@@ -33,10 +33,6 @@ from tests.course_copy import copy_course, course_env, grade_rows, run_course
 
 PY = sys.executable
 NAMES = [folder.name for folder in ASSIGNMENTS]
-# each known mistake of the assignments (mistakes.toml) -> the graded cells it loses, as other
-# test modules read it
-EXPECTED_LOSSES = {m.name: sorted(m.loses) for f in ASSIGNMENTS for m in mistakes(f)}
-
 # the shared batch: graded once, by the one worker of the group "batch" (conftest.py)
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("batch")]
 
