@@ -80,6 +80,8 @@ sphinx:
   local_extensions:
     book_assets: book/_ext
     cached_notebooks: book/_ext
+    # the interactive 3-D figures: plotly.js served from _static, on their pages only
+    figure3d: book/_ext
   extra_extensions:
     - sphinx_proof
     - sphinx_exercise
