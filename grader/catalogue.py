@@ -13,7 +13,11 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
+import math
+import os
 import re
+import textwrap
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -34,9 +38,15 @@ REQUIRED = ("grade_id", "function", "regime", "points", "hint")
 KNOWN = {
     *REQUIRED,
     *("kind", "generator", "seed", "params", "atol", "rtol", "either_sign", "book", "cases"),
-    *("part", "alternative"),
+    *("part", "alternative", "arguments"),
 }
+WRONG_REQUIRED = ("function", "value", "name", "message")
+WRONG_KNOWN = {*WRONG_REQUIRED, "tests", "atol", "rtol"}
+# The course setting of the term: every generator's seed is mixed with it, so that a new term
+# gets new hidden inputs (0, the default, leaves the catalogue's seeds as they are).
+TERM_SEED_SETTING = "SO3_TERM_SEED"
 Part = tuple[int | slice, ...]
+Shapes = tuple[tuple[int, ...], ...]
 
 
 class CatalogueError(ValueError):
@@ -66,6 +76,7 @@ class GradedTest:
     cases: tuple[tuple[str, bool], ...] = ()
     part: Part = ()
     alternative: str | None = None
+    arguments: Shapes | None = None  # the shapes of several arguments (None: one, the input)
     book: str | None = None  # the chapter the hint points to, as [books] names it
     book_page: str | None = None  # its page in the repository, e.g. book/so3.md
 
@@ -91,6 +102,70 @@ def _part(entry: dict, where: str) -> Part:
         else:
             raise CatalogueError(f"{where}: part must list indices or [start, stop] pairs")
     return tuple(found)
+
+
+def _shapes(entry: dict, where: str) -> Shapes | None:
+    """``arguments``: the shape of each argument, a list of sizes ([] for a scalar)."""
+    if "arguments" not in entry:
+        return None
+    found = entry["arguments"]
+    if not isinstance(found, list) or not found:
+        raise CatalogueError(f"{where}: arguments must list the shape of each argument")
+    for shape in found:
+        if not isinstance(shape, list) or not all(type(n) is int and n > 0 for n in shape):
+            raise CatalogueError(f"{where}: an argument's shape is a list of positive sizes")
+    return tuple(tuple(shape) for shape in found)
+
+
+@dataclass(frozen=True)
+class WrongAnswer:
+    """A known wrong answer of a graded function (``[[wrong_answer]]``): a function of the
+    generators that computes it, what it is (a short name) and what the student reads."""
+
+    function: str
+    value: str
+    name: str
+    message: str
+    tests: tuple[str, ...] = ()  # the grade ids it is looked for in (empty: the function's all)
+    atol: float | None = None  # None: the test's own tolerance
+    rtol: float | None = None
+
+    def applies_to(self, test: GradedTest) -> bool:
+        return test.function == self.function and (not self.tests or test.grade_id in self.tests)
+
+
+def _wrong_answer(entry: dict, tests: list[GradedTest], where: str) -> WrongAnswer:
+    missing = [key for key in WRONG_REQUIRED if key not in entry]
+    unknown = sorted(set(entry) - WRONG_KNOWN)
+    if missing or unknown:
+        raise CatalogueError(f"{where}: missing {missing or 'nothing'}, unknown keys {unknown}")
+    if not all(isinstance(entry[key], str) and entry[key] for key in WRONG_REQUIRED):
+        raise CatalogueError(f"{where}: function, value, name and message are texts")
+    ids = {t.grade_id for t in tests if t.function == entry["function"] and t.kind == VALUES}
+    if not ids:
+        raise CatalogueError(f"{where}: no test of values of {entry['function']!r}")
+    named = tuple(entry.get("tests", ()))
+    if set(named) - ids:
+        raise CatalogueError(f"{where}: tests {sorted(set(named) - ids)} are not its function's")
+    return WrongAnswer(
+        function=entry["function"],
+        value=entry["value"],
+        name=entry["name"],
+        message=entry["message"],
+        tests=named,
+        atol=None if "atol" not in entry else float(entry["atol"]),
+        rtol=None if "rtol" not in entry else float(entry["rtol"]),
+    )
+
+
+def term_seed() -> int:
+    """The term's seed (``SO3_TERM_SEED``: a whole number >= 0; unset or empty: 0)."""
+    raw = os.environ.get(TERM_SEED_SETTING, "").strip()
+    if not raw:
+        return 0
+    if not raw.isdigit():
+        raise CatalogueError(f"{TERM_SEED_SETTING} must be a whole number >= 0, got {raw!r}")
+    return int(raw)
 
 
 def _test(entry: dict, books: dict, where: str) -> GradedTest:
@@ -127,6 +202,7 @@ def _test(entry: dict, books: dict, where: str) -> GradedTest:
         cases=tuple((str(label), bool(want)) for label, want in entry.get("cases", ())),
         part=_part(entry, where),
         alternative=entry.get("alternative"),
+        arguments=_shapes(entry, where),
         book=chapter.text if chapter else None,
         book_page=chapter.page if chapter else None,
     )
@@ -173,6 +249,7 @@ class Assignment:
     generators_file: str
     advice: dict[str, str]
     tests: list[GradedTest]
+    wrong_answers: list[WrongAnswer] = field(default_factory=list)
 
     @classmethod
     def load(cls, folder: Path) -> Assignment:
@@ -190,6 +267,10 @@ class Assignment:
         ids = [test.grade_id for test in tests]
         if len(set(ids)) != len(ids):
             raise CatalogueError(f"{path}: a grade id appears twice")
+        wrong = [
+            _wrong_answer(entry, tests, f"{path}, wrong_answer {i + 1}")
+            for i, entry in enumerate(data.get("wrong_answer", []))
+        ]
         return cls(
             name=Path(folder).name,
             folder=Path(folder),
@@ -198,6 +279,7 @@ class Assignment:
             generators_file=data.get("generators", "generators.py"),
             advice=dict(data.get("advice", {})),
             tests=tests,
+            wrong_answers=wrong,
         )
 
     def test(self, grade_id: str) -> GradedTest | None:
@@ -225,9 +307,18 @@ class Assignment:
         generator = getattr(self.generators, test.generator or "", None)
         if not callable(generator):
             raise CatalogueError(f"{test.grade_id}: no generator {test.generator!r}")
-        inputs = np.asarray(generator(np.random.default_rng(test.seed), **test.params), float)
+        term = term_seed()
+        rng = np.random.default_rng([test.seed, term] if term else test.seed)
+        inputs = np.asarray(generator(rng, **test.params), float)
         if inputs.ndim < 2 or len(inputs) == 0:
             raise CatalogueError(f"{test.grade_id}: the generator made no list of inputs")
+        if test.arguments is not None:
+            size = sum(math.prod(shape) for shape in test.arguments)
+            if inputs.ndim != 2 or inputs.shape[1] != size:
+                raise CatalogueError(
+                    f"{test.grade_id}: each input must pack {size} numbers for arguments of "
+                    f"shapes {list(test.arguments)}, the generator made {inputs.shape[1:]}"
+                )
         return inputs
 
     @cached_property
@@ -252,11 +343,21 @@ class Assignment:
                 ) from error
             if not np.all(np.isfinite(inputs)):
                 raise CatalogueError(f"{test.grade_id}: the generator made NaN or infinity")
+        for wrong in self.wrong_answers:
+            if not callable(getattr(self.generators, wrong.value, None)):
+                raise CatalogueError(
+                    f"wrong answer {wrong.name!r}: no function {wrong.value!r} in the generators"
+                )
 
     def write_inputs(self, path: Path) -> None:
         """The inputs file the kernel's graded tests read (grading.INPUTS_FILE)."""
+        arrays = dict(self.inputs)
+        for test in self.tests:
+            if test.arguments is not None and test.grade_id in arrays:
+                shapes = json.dumps([list(shape) for shape in test.arguments])
+                arrays[test.grade_id + grading.ARGUMENTS_SUFFIX] = np.array(shapes)
         with open(path, "wb") as handle:
-            np.savez(handle, **self.inputs)
+            np.savez(handle, **arrays)
 
     def reference(self, function: str) -> Callable:
         """The reference implementation of a graded function."""
@@ -315,8 +416,7 @@ class Assignment:
             else:
                 inputs = self.inputs[test.grade_id]
                 results = results_of(payloads, test.grade_id, len(inputs), verdicts=False)
-                reference = self.reference(test.function)
-                expected = np.array([reference(x) for x in inputs])
+                expected = self.values_of(self.reference(test.function), test, inputs)
                 alternatives = self.alternatives(test, inputs, expected)
                 if test.part:
                     results, expected, alternatives = _parts(
@@ -334,7 +434,10 @@ class Assignment:
                     either_sign=test.either_sign_mask(len(inputs)),
                     hint=test.hint,
                     advice=self.advice.get(test.function, "write it yourself with NumPy"),
+                    arguments=test.arguments,
                 )
+                if not found["passed"]:
+                    found = self.diagnosed(test, inputs, results, expected, alternatives, found)
         except RejectedResultsError as problem:
             message = rejection(test, problem)
             return verdict(
@@ -346,6 +449,46 @@ class Assignment:
             )
         status = Status.PASSED if found["passed"] else Status.FAILED
         return verdict(test, status, **found)
+
+    def values_of(self, function: Callable, test: GradedTest, inputs: np.ndarray) -> np.ndarray:
+        """function on every input of a test (its arguments unpacked from each row, when it
+        takes several), as one float array (``grading.value_array`` of each value)."""
+        if test.arguments is None:
+            return np.array([grading.value_array(function(x)) for x in inputs])
+        return np.array(
+            [grading.value_array(function(*grading.split_arguments(x, test.arguments)))
+             for x in inputs]
+        )  # fmt: skip
+
+    def diagnosed(
+        self, test: GradedTest, inputs: np.ndarray, results: list, expected: np.ndarray,
+        alternatives: list | None, found: dict,
+    ) -> dict:  # fmt: skip
+        """A failed outcome with the known wrong answer it is, if one is (``[[wrong_answer]]``):
+        every input whose value fails matches the wrong answer, within the test's tolerance
+        (or the wrong answer's own) on the test's part; its name becomes the diagnosis and its
+        message ends the messages."""
+        if found.get("failure") != grading.ABOVE_TOLERANCE:
+            return found
+        either = test.either_sign_mask(len(inputs))
+        for wrong in self.wrong_answers:
+            if not wrong.applies_to(test):
+                continue
+            values = self.values_of(getattr(self.generators, wrong.value), test, inputs)
+            if test.part:
+                values = values[(slice(None), *test.part)]
+            atol = test.atol if wrong.atol is None else wrong.atol
+            rtol = test.rtol if wrong.rtol is None else wrong.rtol
+            if _is_wrong_answer(results, expected, alternatives, either, test, values, atol, rtol):
+                said = textwrap.fill(wrong.message, grading.LINE_WIDTH)
+                return {
+                    **found,
+                    "message": f"{found['message']}\n{said}",
+                    "public_message": f"{found['public_message']}\n{said}",
+                    "diagnosis": wrong.name,
+                    "diagnosis_message": wrong.message,
+                }
+        return found
 
     def alternatives(
         self, test: GradedTest, inputs: np.ndarray, expected: np.ndarray
@@ -379,6 +522,33 @@ def _parts(part: Part, results: list, expected: np.ndarray, alternatives) -> tup
     if alternatives is not None:
         alternatives = [None if a is None else a[index] for a in alternatives]
     return parted, expected[(slice(None), *index)], alternatives
+
+
+def _is_wrong_answer(
+    results: list, expected: np.ndarray, alternatives: list | None, either: np.ndarray | None,
+    test: GradedTest, wrong: np.ndarray, atol: float, rtol: float,
+) -> bool:  # fmt: skip
+    """Whether every value that fails the test (as ``grading.compare`` judges it) is, within
+    atol + rtol * max |wrong_i|, the wrong answer, and at least one fails; a missing value or
+    one of another shape is no known wrong answer."""
+    if len(results) != len(expected):
+        return False
+    failing = 0
+    for i, (value, problem) in enumerate(results):
+        if problem is not None or np.shape(value) != expected[i].shape:
+            return False
+        error = float(np.max(np.abs(value - expected[i])))
+        if either is not None and either[i]:
+            error = min(error, float(np.max(np.abs(value + expected[i]))))
+        if alternatives is not None and alternatives[i] is not None:
+            error = min(error, float(np.max(np.abs(value - alternatives[i]))))
+        if error <= test.atol + test.rtol * float(np.max(np.abs(expected[i]))):
+            continue
+        failing += 1
+        allowed = atol + rtol * float(np.max(np.abs(wrong[i])))
+        if not np.all(np.isfinite(wrong[i])) or float(np.max(np.abs(value - wrong[i]))) > allowed:
+            return False
+    return failing > 0
 
 
 def verdict(test: GradedTest, status: Status, **found) -> Verdict:

@@ -61,9 +61,9 @@ if TYPE_CHECKING:
 
 GRADER = Path(__file__).resolve().parent
 SQLITE_WAIT_SECONDS = 120  # how long a writer waits for another's SQLite lock
-# The settings of grading that nbgrader_config.py reads from the environment (gradebook, sandbox,
-# kernel, clock limits): what the tests and the benchmarks remove from their environment to grade
-# with the course's defaults.
+# The settings of grading read from the environment (by nbgrader_config.py: gradebook, sandbox,
+# kernel, clock limits; by the catalogue: the term's seed of the hidden inputs): what the tests
+# and the benchmarks remove from their environment to grade with the course's defaults.
 SETTINGS = (
     "SO3_GRADEBOOK_URL",
     "SO3_SANDBOX",
@@ -71,6 +71,7 @@ SETTINGS = (
     "SO3_CELL_TIMEOUT",
     "SO3_OUTPUT_TIMEOUT",
     "SO3_CALL_TIME_LIMIT",
+    "SO3_TERM_SEED",
 )
 # command -> its module under grader/commands/
 COMMANDS = {

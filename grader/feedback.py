@@ -106,6 +106,8 @@ def summary(nb: NotebookNode, verdicts: dict[str, Verdict], base: str) -> dict:
                 "max_score": max_score,
                 "passed": passed,
                 "verdict": verdict_in_words(found, score, max_score),
+                # the known wrong answer the values are (the catalogue's words), if any
+                "diagnosis": (found.diagnosis_message or "") if found and not passed else "",
                 "hint": "" if passed or found is None else found.hint,
                 "book_url": book_url(found.book_page if found else None, base),
             }

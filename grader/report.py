@@ -20,9 +20,10 @@ The figures:
   rest of the assignment. None when either has no spread (everybody got the same);
 - ``failures``: the failed verdicts of a question grouped by the kind of failure the grader
   recorded (``failure`` of a verdict: "error above tolerance", "NaN or infinity",
-  "raised ZeroDivisionError", "timed out", "results rejected", "wrong verdict", ...), each group
-  with its number of students, one representative message (the public message of the first
-  student by name) and the book chapter of the hint;
+  "raised ZeroDivisionError", "timed out", "results rejected", "wrong verdict", ...; a value
+  the catalogue recognises as a known wrong answer is "known mistake: <its name>", with
+  ``diagnosis`` its name), each group with its number of students, one representative message
+  (the public message of the first student by name) and the book chapter of the hint;
 - per function, the pass rate (share of graded students with full marks) of each regime;
 - ``review``: the submissions that need a human look (could not be graded, problems of the
   files, tampering, rejected results, suspicious code, faults), with the reasons.
@@ -44,6 +45,7 @@ from pathlib import Path
 from grader.verdicts import Status, Verdict
 
 NO_VERDICT = "no verdict recorded"
+KNOWN_MISTAKE = "known mistake"  # the kind of a failure the catalogue recognised (its name after)
 # Where the built book is, seen from grader/reports/ (SO3_BOOK_URL: where students read it).
 BOOK_FROM_REPORTS = "../../_build/html"
 
@@ -140,6 +142,8 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
             if found is not None and found.status == Status.PASSED:
                 continue
             kind = str(found.failure or found.status) if found else NO_VERDICT
+            if found is not None and found.diagnosis:  # a known wrong answer: its own group
+                kind = f"{KNOWN_MISTAKE}: {found.diagnosis}"
             groups.setdefault(kind, []).append((s.student_id, found))
         failures = []
         for kind, members in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
@@ -149,6 +153,7 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
             failures.append(
                 {
                     "kind": kind,
+                    "diagnosis": (first.diagnosis if first else None),
                     "message": message,
                     "students": len(members),
                     "student_ids": [m[0] for m in members],

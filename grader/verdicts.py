@@ -51,6 +51,8 @@ class Verdict:
     worst_input: list | None = None
     failing: int = 0
     failure: str | None = None  # the kind of failure, for the class report
+    diagnosis: str | None = None  # the known wrong answer it is (the catalogue's name), if any
+    diagnosis_message: str | None = None  # what the catalogue says of that wrong answer
     total: int = 0
     findings: list[dict] = field(default_factory=list)
     hint: str = ""

@@ -4,7 +4,8 @@ points and the total stated; hidden cells that only report (no inputs, no expect
 verdict in the notebook); inputs made from the seeds, visiting the regimes the assignment names
 (mistakes.toml); the self-check passes; every known mistake (mistakes.toml) loses exactly its
 cells, judged by the grader's own code (``grader.selfcheck.grade``); malformed results are
-rejected; a broken catalogue or generator, or a stale student version, is named. No assignment
+rejected; a broken catalogue or generator, or a stale student version, is named; a new term's
+seed changes the hidden inputs and no grade. No assignment
 is named here: a new assignment folder is tested by adding its mistakes.toml."""
 
 from __future__ import annotations
@@ -103,8 +104,10 @@ def values_test(assignment: Assignment):
 
 
 def right_rows(assignment: Assignment, grade_id: str) -> list:
-    reference = assignment.reference(assignment.test(grade_id).function)
-    return [[np.asarray(reference(x)).tolist(), None] for x in assignment.inputs[grade_id]]
+    test = assignment.test(grade_id)
+    reference = assignment.reference(test.function)
+    values = assignment.values_of(reference, test, assignment.inputs[grade_id])
+    return [[value.tolist(), None] for value in values]
 
 
 def quiet_grade(assignment: Assignment, answers: dict[str, str] | None = None) -> dict:
@@ -149,6 +152,7 @@ def test_the_source_solution_passes_every_graded_cell(assignment) -> None:
     assert {g: v.status for g, v in verdicts.items()} == {
         t.grade_id: Status.PASSED for t in assignment.tests
     }
+    assert all(v.diagnosis is None for v in verdicts.values())  # no known wrong answer named
 
 
 # -- the notebook and its catalogue --------------------------------------------------------------
@@ -375,7 +379,7 @@ def test_the_grader_judges_results_with_the_reference_and_names_the_worst_input(
     assert found.status == Status.FAILED
     assert found.message.startswith(f"{test.function}: {test.regime}")
     assert f"(1 of {len(inputs)} inputs fail)" in " ".join(found.message.split())
-    assert grading.show(inputs[worst]) in found.message
+    assert grading.show(inputs[worst], test.arguments) in found.message
     assert found.worst_input == inputs[worst].tolist()
     assert found.failing == 1 and found.total == len(inputs)
     assert 0.9 * off < found.error < 1.1 * off and np.isclose(found.allowed, allowed)
@@ -467,6 +471,36 @@ def test_verdicts_are_judged_by_the_grader_with_its_own_expected_list(folder_, g
     assert "was not called" in judged(right[:2]).message
 
 
+# -- a new term ----------------------------------------------------------------------------------
+
+# A term's seed (SO3_TERM_SEED) other than the default 0.
+NEW_TERM = "2027"
+_TERMS: dict[Path, Assignment] = {}
+
+
+def next_term(folder: Path) -> Assignment:
+    """The assignment of ``folder`` as it is graded in the term NEW_TERM (loaded once)."""
+    if folder not in _TERMS:
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setenv("SO3_TERM_SEED", NEW_TERM)
+            _TERMS[folder] = Assignment.load(folder)
+            _TERMS[folder].inputs  # noqa: B018 -- made now, with the term's seed
+    return _TERMS[folder]
+
+
+def test_a_new_term_changes_every_hidden_input_and_no_grade(assignment) -> None:
+    term = next_term(assignment.folder)
+    random = [t for t in assignment.tests if t.kind != VERDICTS and t.generator != "given"]
+    assert random
+    for test in random:
+        before, after = assignment.inputs[test.grade_id], term.inputs[test.grade_id]
+        assert before.shape != after.shape or not np.allclose(before, after), test.grade_id
+    verdicts = quiet_grade(term)
+    assert {g: v.status for g, v in verdicts.items()} == {
+        t.grade_id: Status.PASSED for t in assignment.tests
+    }
+
+
 # -- known mistakes, graded in this process as the grader judges them ---------------------------
 
 KNOWN = [(folder, mistake) for folder in ASSIGNMENTS for mistake in mistakes(folder)]
@@ -480,6 +514,21 @@ def test_each_mistake_loses_exactly_its_cells(folder_, mistake: Mistake) -> None
     solution = solution_answers(folder_)
     assert all(mistake.answers[cell] != solution[cell] for cell in mistake.answers)
     verdicts = quiet_grade(assignment, mistake.answers)
+    assert lost(verdicts) == mistake.loses, mistake.why
+    for grade_id, text in mistake.messages.items():
+        assert text in " ".join(verdicts[grade_id].message.split()), grade_id
+    for found in verdicts.values():  # a named wrong answer is said in the feedback's message
+        if found.diagnosis is not None:
+            assert " ".join(found.diagnosis_message.split()) in " ".join(
+                found.public_message.split()
+            )
+
+
+@pytest.mark.parametrize(
+    ("folder_", "mistake"), KNOWN, ids=[f"{f.name}/{m.name}" for f, m in KNOWN]
+)
+def test_each_mistake_loses_the_same_cells_in_a_new_term(folder_, mistake: Mistake) -> None:
+    verdicts = quiet_grade(next_term(folder_), mistake.answers)
     assert lost(verdicts) == mistake.loses, mistake.why
     for grade_id, text in mistake.messages.items():
         assert text in " ".join(verdicts[grade_id].message.split()), grade_id

@@ -22,7 +22,8 @@ import pytest
 from playwright.sync_api import sync_playwright
 
 import solutions
-from tests.assignments import ASSIGNMENTS
+from grader.catalogue import Assignment as Catalogue
+from tests.assignments import ASSIGNMENTS, NOTEBOOKS
 from tests.batch import (
     ABSENT,
     BROKEN,
@@ -140,6 +141,31 @@ def test_the_same_mistake_is_one_group_with_its_count(batch, assignment) -> None
         assert len(groups) == 1 and groups[0]["student_ids"] == [HOSTILE], grade_id
         assert SECRET not in groups[0]["message"]  # the public message only
         assert assignment.function[grade_id] in groups[0]["message"]
+
+
+def test_a_known_wrong_answer_is_named_in_the_feedback_and_the_report(batch) -> None:
+    """Where the catalogue recognised the batch mistake as a known wrong answer, the feedback
+    summary shows its message beside the regime and the class report groups the two students
+    under its name; at least one assignment's batch mistake is one."""
+    named = 0
+    for name, a in batch.assignments.items():
+        cells = batch.record(name)[BUGGY]["cells"]
+        head = html.unescape(
+            batch.feedback_page(name, BUGGY).read_text().split('id="summary"', 1)[1]
+        ).split("</table>", 1)[0]
+        report = class_report(batch, a)
+        for grade_id, cell in cells.items():
+            if not cell.get("diagnosis"):
+                continue
+            named += 1
+            assert " ".join(cell["diagnosis_message"].split()) in " ".join(head.split())
+            group = next(
+                g for g in question(report, grade_id)["failures"] if BUGGY in g["student_ids"]
+            )
+            assert group["kind"] == f"known mistake: {cell['diagnosis']}", grade_id
+            assert group["diagnosis"] == cell["diagnosis"]
+            assert group["student_ids"] == [BUGGY, TWIN]
+    assert named
 
 
 def test_every_lost_point_is_in_a_group(batch, assignment) -> None:
@@ -324,8 +350,11 @@ def test_feedback_has_no_hidden_test_helpers_or_expected_value(batch, assignment
         # the worst inputs are shown, by design (hat(w) holds the entries of w)
         inputs = np.abs(np.concatenate([np.ravel(c["worst_input"]) for c in failed]))
         shown = {t for v in inputs for t in (repr(float(v)), f"{v:.6g}")}
+        catalogue = Catalogue.load(NOTEBOOKS / assignment.name)
         for cell in failed:
-            expected = getattr(reference, cell["function"])(np.array(cell["worst_input"]))
+            test = catalogue.test(cell["grade_id"])
+            function = getattr(reference, cell["function"])
+            expected = catalogue.values_of(function, test, np.array([cell["worst_input"]]))[0]
             for x in np.abs(np.ravel(expected)):
                 # as the grader prints numbers (shortest round trip) and rounded; only numbers
                 # with enough digits to be told apart from anything else on the page

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import os
 import signal
@@ -65,6 +66,10 @@ MAX_PROBLEM_CHARS = 2000
 # The file, in the notebook's folder, from which the graded tests read their inputs while
 # grading (written by the grader from the assignment's catalogue: one array per grade id).
 INPUTS_FILE = "grading-inputs.npz"
+# Beside the inputs of a test whose function takes several arguments, the file holds their
+# shapes (JSON text) under the grade id followed by this suffix; each input row is then the
+# arguments raveled and concatenated (``split_arguments``).
+ARGUMENTS_SUFFIX = ".arguments"
 # Outputs by which the kernel talks to the grader: the results of a graded test, and the
 # outcome of a visible test (for the feedback and the report).
 RESULTS_MIME = "application/vnd.course-grading.results+json"
@@ -299,26 +304,68 @@ def _guarded(func, arg, seconds: float, watched=None, quiet: bool = False):
     return value, None
 
 
+def value_array(value) -> np.ndarray:
+    """A function's value as a float array. A tuple or list of arrays of different shapes (a
+    function returning several values, e.g. (T, S)) is its elements raveled and concatenated."""
+    try:
+        return np.asarray(value, dtype=float)
+    except ValueError:
+        if not isinstance(value, tuple | list):
+            raise
+        return np.concatenate([np.ravel(np.asarray(part, dtype=float)) for part in value])
+
+
+def split_arguments(row, shapes) -> tuple:
+    """The arguments packed in one input row: consecutive raveled blocks of these shapes (a
+    shape () is a float)."""
+    row = np.asarray(row, dtype=float).ravel()
+    sizes = [math.prod(shape) for shape in shapes]
+    if sum(sizes) != row.size:
+        raise ValueError(f"an input of {row.size} numbers cannot hold arguments of shapes {shapes}")
+    found, start = [], 0
+    for shape, size in zip(shapes, sizes, strict=True):
+        block = row[start : start + size].reshape(shape)
+        found.append(float(block) if block.ndim == 0 else block.copy())
+        start += size
+    return tuple(found)
+
+
+def pack_arguments(arguments) -> tuple[np.ndarray, list[list[int]]]:
+    """One input row from a tuple of arguments, and their shapes (the inverse of
+    ``split_arguments``)."""
+    parts = [np.asarray(a, dtype=float) for a in arguments]
+    row = np.concatenate([p.ravel() for p in parts]) if parts else np.zeros(0)
+    return row, [list(p.shape) for p in parts]
+
+
 def _call(func, x, quiet: bool = False):
-    """Return (value, problem): func(x) as a float array, or what went wrong. A value with NaN
-    or infinite entries is returned as it is: ``compare`` fails it, on the part it judges."""
+    """Return (value, problem): func(x) as a float array (``value_array``), or what went wrong;
+    x a tuple is several arguments, func(*x). A value with NaN or infinite entries is returned
+    as it is: ``compare`` fails it, on the part it judges."""
+    arguments = x if isinstance(x, tuple) else (np.array(x, dtype=float),)
 
-    def as_array(arg):
-        return np.asarray(func(arg), dtype=float)
+    def as_array(args):
+        return value_array(func(*args))
 
-    value, found = _guarded(
-        as_array, np.array(x, dtype=float), CALL_TIME_LIMIT, watched=func, quiet=quiet
-    )
+    value, found = _guarded(as_array, arguments, CALL_TIME_LIMIT, watched=func, quiet=quiet)
     if found is not None:
         return None, found
     return value, None
 
 
+def _each_input(inputs) -> list:
+    """The inputs one by one: a list of tuples (several arguments each) as it is, else the rows
+    of a float array."""
+    if isinstance(inputs, list | tuple) and inputs and all(isinstance(x, tuple) for x in inputs):
+        return list(inputs)
+    return list(np.asarray(inputs, dtype=float))
+
+
 def collect(func, inputs, quiet: bool = False) -> list:
-    """(value, problem) of func on each input, in order; stops at an endless loop or a
-    forbidden routine (one is enough)."""
+    """(value, problem) of func on each input, in order (an input that is a tuple holds several
+    arguments); stops at an endless loop or a forbidden routine (one is enough)."""
     results = []
-    for x in np.asarray(inputs, dtype=float):
+    for x in _each_input(inputs):
         value, found = _call(func, x, quiet)
         results.append((value, found))
         if found is not None and found["kind"] in (TIMEOUT, SHORTCUT):
@@ -353,8 +400,13 @@ def collect_verdicts(func, arguments, seconds: float, quiet: bool = False) -> li
 # -- judging: the same code in the kernel (visible tests) and in the grader (graded tests) ----
 
 
-def show(x) -> str:
-    """An input, printed so that it can be pasted back (shortest round-trip digits)."""
+def show(x, shapes=None) -> str:
+    """An input, printed so that it can be pasted back (shortest round-trip digits); with
+    ``shapes``, or x a tuple, the arguments it holds, one per line."""
+    if shapes is not None:
+        x = split_arguments(x, shapes)
+    if isinstance(x, tuple):
+        return "\n".join(f"argument {i + 1}: {show(a)}" for i, a in enumerate(x))
     text = np.array2string(
         np.asarray(x), separator=", ", floatmode="unique", prefix="np.array(", max_line_width=100
     )
@@ -412,7 +464,7 @@ def outcome(name: str, regime: str, total: int, **fields) -> dict:
 
 def compare(
     name, regime, inputs, results, expected, *, atol, rtol=0.0, either_sign=None, hint="",
-    advice="write it yourself with NumPy", alternatives=None,
+    advice="write it yourself with NumPy", alternatives=None, arguments=None,
 ) -> dict:  # fmt: skip
     """The outcome of these results (``outcome``): passed when every input passes.
 
@@ -420,7 +472,8 @@ def compare(
     either_sign[i] true, -expected_i is accepted too; with alternatives[i] not None, so is
     alternatives[i], another representation of the same answer), value_i has the expected
     shape and is finite. A missing result (fewer results than inputs) fails. The message names
-    the function, the regime, the size of the error, the worst input and the hint.
+    the function, the regime, the size of the error, the worst input and the hint. With
+    ``arguments`` (their shapes), each input row packs several arguments (``split_arguments``).
     """
     inputs = np.asarray(inputs, dtype=float)
     expected = np.asarray(expected, dtype=float)
@@ -468,7 +521,8 @@ def compare(
 
     def said(what: str) -> str:
         summary = f"{name}: {regime} {what} ({len(failures)} of {len(inputs)} inputs fail)."
-        return f"{_fill(summary)}\nWorst input:\n{show(inputs[i])}\n" + _fill(f"Hint: {hint}")
+        worst = show(inputs[i], arguments)
+        return f"{_fill(summary)}\nWorst input:\n{worst}\n" + _fill(f"Hint: {hint}")
 
     return outcome(
         name, regime, len(inputs), passed=False, message=said(what), public_message=said(public),
@@ -534,10 +588,17 @@ def _finish_check(result: dict, line: str) -> None:
 
 
 def check(name, regime, func, inputs, expected, *, atol, rtol=0.0, either_sign=None, hint=""):
-    """Visible test: compare func(x) with the expected value for every input x (see compare)."""
+    """Visible test: compare func(x) with the expected value for every input x (see compare);
+    an input that is a tuple holds several arguments, func(*x), and an expected value that is
+    a tuple several values (``value_array``)."""
     results = collect(func, inputs)
+    shapes = None
+    if isinstance(inputs, list | tuple) and inputs and isinstance(inputs[0], tuple):
+        packed = [pack_arguments(x) for x in inputs]
+        inputs, shapes = np.array([row for row, _ in packed]), packed[0][1]
+    expected = [value_array(e) for e in expected]
     result = compare(name, regime, inputs, results, expected, atol=atol, rtol=rtol,
-                     either_sign=either_sign, hint=hint)  # fmt: skip
+                     either_sign=either_sign, hint=hint, arguments=shapes)  # fmt: skip
     _finish_check(result, pass_line(name, regime, len(inputs)))
 
 
@@ -578,11 +639,24 @@ def inputs_of(grade_id: str, path: str | None = None) -> np.ndarray:
         return data[grade_id]
 
 
+def arguments_of(grade_id: str, path: str | None = None) -> list | None:
+    """The shapes of the arguments of a graded test's function, when it takes several (from
+    the grader's inputs file, as ``inputs_of``); None when it takes one, the input itself."""
+    path = INPUTS_FILE if path is None else path
+    with np.load(path, allow_pickle=False) as data:
+        key = grade_id + ARGUMENTS_SUFFIX
+        return json.loads(str(data[key])) if key in data.files else None
+
+
 def report(grade_id, func):
     """Graded test: call func on each input of this test and send what it returned to the
-    grader, which compares it with the reference outside this kernel. Text printed inside
-    func is dropped."""
-    results = collect(func, inputs_of(grade_id), quiet=True)
+    grader, which compares it with the reference outside this kernel (a function of several
+    arguments gets them unpacked from each input row). Text printed inside func is dropped."""
+    inputs = inputs_of(grade_id)
+    shapes = arguments_of(grade_id)
+    if shapes is not None:
+        inputs = [split_arguments(x, shapes) for x in inputs]
+    results = collect(func, inputs, quiet=True)
     _publish(RESULTS_MIME, {"grade_id": grade_id, "results": _rows(results)})
     print(f"{grade_id}: the results for {len(results)} inputs were sent to the grader.")
 
