@@ -1,0 +1,55 @@
+"""A Jupyter server extension of the instructor's servers and of the formgrader service: the
+formgrader's *autograde* button refuses to grade and says to run ``make autograde``.
+
+nbgrader's button (``POST /formgrader/api/submission/<assignment>/<student>/autograde``) runs
+nbgrader's autograder inside the formgrader's server process, straight into the course's
+autograded folder and gradebook. It would load the course's configuration (the sandbox
+included), but not the course's grading engine (grader/autograde.py): no private staging
+folder and gradebook per submission, no single transaction, no commit marker. Before it runs a
+cell it removes the submission's autograded folder, so one click would also take away a grade
+`make autograde` recorded. The route is answered here instead, before nbgrader's handler sees
+it, in the JSON nbgrader's page reads (``success``, ``log``, ``error``); nothing is graded,
+copied or removed.
+"""
+
+from __future__ import annotations
+
+import json
+
+from jupyter_server.base.handlers import JupyterHandler
+from jupyter_server.serverapp import ServerApp
+from tornado import web
+from tornado.routing import HostMatches, Rule
+from tornado.web import _ApplicationRouter
+
+ROUTE = r"/formgrader/api/submission/([^/]+)/([^/]+)/autograde"
+REFUSAL = (
+    "The formgrader does not grade this course. Grade on the grading host with "
+    "`make autograde` (ASSIGNMENT={assignment}): it runs every submission in the sandbox and "
+    "records each grade in one transaction; the formgrader then shows the grades."
+)
+
+
+class RefuseAutograde(JupyterHandler):
+    """The autograde button's request: refused, with what to run instead."""
+
+    @web.authenticated
+    def post(self, assignment: str, student: str) -> None:
+        self.log.warning("formgrader autograde of %s for %s refused", assignment, student)
+        message = REFUSAL.format(assignment=assignment)
+        self.set_header("Content-Type", "application/json")
+        self.finish(json.dumps({"success": False, "log": message, "error": message}))
+
+
+def _jupyter_server_extension_points() -> list[dict]:
+    return [{"module": "so3_formgrader_guard"}]
+
+
+def _load_jupyter_server_extension(serverapp: ServerApp) -> None:
+    """Put the refusal in front of every other route (tornado takes the first rule that
+    matches; nbgrader's formgrader adds its own routes after the server's)."""
+    app = serverapp.web_app
+    pattern = app.settings["base_url"].rstrip("/") + ROUTE
+    router = _ApplicationRouter(app, [(pattern, RefuseAutograde)])
+    app.default_router.rules.insert(0, Rule(HostMatches(".*$"), router))
+    serverapp.log.info("so3_formgrader_guard: the formgrader's autograde button refuses")
