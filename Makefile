@@ -53,8 +53,21 @@ debs:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
 	fi
 
+# The book's notebooks (pages and derivations) are executed two at a time into the execution
+# cache (jupyter-cache's local-parallel executor: one kernel per core, each in its notebook's
+# folder, as the build runs them), then the build takes every unchanged notebook from that cache
+# (execute_notebooks: cache) and executes only what failed there, so that it reports the error.
+# BOOK_OUT: where _build/ goes (jupyter-book's --path-output). The timeout is _config.yml's.
+BOOK_OUT   ?= .
+BOOK_CACHE := $(BOOK_OUT)/_build/.jupyter_cache
+BOOK_NOTEBOOKS := $(filter-out %/README.md,$(wildcard book/*.md notebooks/derivations/*.md))
+
 book: $(STAMP)
-	$(VENV)/bin/jupyter-book build . $(JB_FLAGS)
+	@mkdir -p $(BOOK_CACHE)
+	$(VENV)/bin/jcache notebook --cache-path $(BOOK_CACHE) add --reader myst_nb_md $(BOOK_NOTEBOOKS) >/dev/null
+	-$(VENV)/bin/jcache project --cache-path $(BOOK_CACHE) execute --executor local-parallel \
+	  --timeout 180 --verbosity WARNING
+	$(VENV)/bin/jupyter-book build . --path-output $(BOOK_OUT) $(JB_FLAGS)
 
 book-clean:
 	rm -rf _build
@@ -104,3 +117,21 @@ bench: $(STAMP)
 
 clean: book-clean
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis tests/artifacts
+
+# The course's JupyterHub (deploy/, book/deployment.md "Running the course on JupyterHub"), as
+# root: HUB_IP and HUB_PORT where it listens; SO3_HUB_INSTRUCTORS (required), SO3_HUB_STUDENTS,
+# SO3_COURSE_ROOT, SO3_EXCHANGE from the environment (deploy/jupyterhub_config.py). The proxy,
+# configurable-http-proxy, comes pinned from deploy/package-lock.json by npm ci.
+HUB_IP   ?= 127.0.0.1
+HUB_PORT ?= 8000
+.PHONY: hub hub-stop
+
+deploy/node_modules/.package-lock.json: deploy/package-lock.json
+	cd deploy && npm ci --no-audit --no-fund
+
+hub: $(STAMP) deploy/node_modules/.package-lock.json
+	SO3_HUB_IP=$(HUB_IP) SO3_HUB_PORT=$(HUB_PORT) $(PY) deploy/hub.py start
+
+# Stops the hub, and with it every server it started, the formgrader and the proxy.
+hub-stop:
+	$(PY) deploy/hub.py stop
