@@ -26,7 +26,11 @@ The figures:
   (the public message of the first student by name) and the book chapter of the hint;
 - per function, the pass rate (share of graded students with full marks) of each regime;
 - ``review``: the submissions that need a human look (could not be graded, problems of the
-  files, tampering, rejected results, suspicious code, faults), with the reasons.
+  files, tampering, rejected results, suspicious code, faults), with the reasons;
+- ``late``: per graded student with a due date, ``raw_score``, ``penalty``, ``final_score`` and
+  how late (``grader/deadlines.py``); the page lists those with a penalty or a warning;
+- ``similar``: the pairs of similar answer cells, ``{students, assignment, score, cells}``
+  (``grader/similarity.py``), a lead for a person to read, never a grade.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from grader import similarity
 from grader.verdicts import Status, Verdict
 
 NO_VERDICT = "no verdict recorded"
@@ -85,6 +90,8 @@ class ClassData:
     assignment: str
     questions: list[Question]
     students: list[Student]
+    similar: list[dict] = field(default_factory=list)  # grader/similarity.py's pairs
+    late: dict[str, dict] = field(default_factory=dict)  # student -> grader/deadlines.py's
 
 
 def book_url(page: str | None, base: str | None = None) -> str | None:
@@ -202,6 +209,8 @@ def build(data: ClassData, book_base: str | None = None) -> dict:
         "questions": questions,
         "functions": functions,
         "review": review,
+        "similar": data.similar,
+        "late": data.late,
     }
 
 
@@ -326,8 +335,30 @@ def render(report: dict) -> str:
                 f"<td>{reasons}</td></tr>"
             )
         out.append("</table>")
+    out.append(_late_section(report.get("late", {})))
+    out.append(similarity.render(report.get("similar", [])))
     out.append("</body></html>")
     return "\n".join(out) + "\n"
+
+
+def _late_section(late: dict[str, dict]) -> str:
+    """The late submissions: raw score, penalty, final score and how late (grader/deadlines.py)."""
+    e = html.escape
+    rows = {s: x for s, x in late.items() if x["penalty"] or x["error"] or x["warning"]}
+    out = ['<h2 id="late">Late submissions</h2>']
+    if not rows:
+        return out[0] + "\n<p>None.</p>"
+    out.append("<table><tr><th>student</th><th>raw</th><th>penalty</th><th>final</th>"
+               "<th>how late</th></tr>")  # fmt: skip
+    for student, x in sorted(rows.items()):
+        note = " ".join(e(t) for t in (x["late"], x["warning"] or "") if t)
+        out.append(
+            f'<tr><td>{e(student)}</td><td class="n">{x["raw_score"]:g}</td>'
+            f'<td class="n">{x["penalty"]:g}</td><td class="n">{x["final_score"]:g}</td>'
+            f"<td>{note}</td></tr>"
+        )
+    out.append("</table>")
+    return "\n".join(out)
 
 
 def write(data: ClassData, folder: Path, book_base: str | None = None) -> list[Path]:
