@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
-from grader import records
+from grader import deadlines, records, similarity
 from grader.autograde import Outcome, read_json, read_marker, submission_hash
 from grader.inspection import Findings, inspect
 from grader.verdicts import Status, Verdict
@@ -59,6 +59,7 @@ class Entry:
     reason: str | None = None  # why it is not graded
     seconds: float | None = None
     last_run_failed: str | None = None  # a later run failed; the earlier grade stands
+    late: deadlines.Late | None = None  # when it was submitted, and what lateness costs
 
     @property
     def graded(self) -> bool:
@@ -75,6 +76,7 @@ class Ledger:
         self.entries: dict[str, Entry] = {}
         self.known: set[str] = set()  # the students of the gradebook
         self._findings: dict[tuple[str, str | None], Findings] = {}
+        self.deadlines = deadlines.load(course.grader / deadlines.FILE)
 
     @classmethod
     def build(cls, course: Course, assignment: str) -> Ledger:
@@ -162,6 +164,9 @@ class Ledger:
             entry.seconds = marker.get("seconds")
             entry.last_run_failed = failed.get("reason") if failed else None
             self._read_records(entry)
+            folder = self.course.folder("submitted") / student / self.assignment
+            raw = sum(grades.values())
+            entry.late = deadlines.lateness(self.deadlines, self.assignment, student, folder, raw)
         elif failed:
             entry.reason, entry.seconds = failed["reason"], failed.get("seconds")
         else:
@@ -198,6 +203,48 @@ class Ledger:
             self._findings[key] = inspect(folder, self.notebooks, released)
         return self._findings[key]
 
+    def answers(self, student: str) -> dict[str, str] | None:
+        """The student's answer cells (cell id, prefixed as grade ids are, -> code), None
+        when no submitted notebook can be read."""
+        import nbformat
+
+        cells: dict[str, str] = {}
+        folder = self.course.folder("submitted") / student / self.assignment
+        for name in self.notebooks:
+            try:
+                nb = nbformat.read(folder / f"{name}.ipynb", as_version=4)
+            except Exception:  # noqa: BLE001 (a broken notebook has no answers to compare)
+                continue
+            for cell in nb.cells:
+                meta = cell.get("metadata", {}).get("nbgrader", {})
+                if cell.get("cell_type") == "code" and meta.get("solution"):
+                    key = meta.get("grade_id") or cell.get("id") or ""
+                    cells[self.prefix(name) + key] = cell.get("source", "")
+        return cells or None
+
+    def skeleton(self) -> dict[str, str]:
+        """The released answer cells (cell id, prefixed -> code): boilerplate when comparing."""
+        cells: dict[str, str] = {}
+        for name in self.notebooks:
+            try:
+                nb = self.course.released_notebook(self.assignment, f"{name}.ipynb")
+            except FileNotFoundError:
+                continue
+            for cell in nb.cells:
+                meta = cell.metadata.get("nbgrader", {})
+                if cell.cell_type == "code" and meta.get("solution"):
+                    cells[self.prefix(name) + (meta.get("grade_id") or cell.id)] = cell.source
+        return cells
+
+    def similar(self) -> list[similarity.Pair]:
+        """The pairs of submissions with similar answer cells (``grader/similarity.py``)."""
+        found = [
+            similarity.Answers(student, cells)
+            for student in self.submitted()
+            if (cells := self.answers(student)) is not None
+        ]
+        return similarity.similar(self.assignment, found, self.skeleton())
+
     def submitted(self) -> list[str]:
         return [s for s, e in self.entries.items() if e.submitted]
 
@@ -227,7 +274,17 @@ class Ledger:
     # -- what the commands read --------------------------------------------------------------
 
     def score(self, student: str) -> float:
+        """The raw score: the sum of the student's grades, before any late penalty."""
         return sum(self.entries[student].grades.values())
+
+    def penalty(self, student: str) -> float:
+        """The late penalty of a graded submission (0 when on time or without a due date)."""
+        late = self.entries[student].late
+        return late.penalty if late is not None else 0.0
+
+    def final_score(self, student: str) -> float:
+        """The score that counts: raw score - late penalty (never below 0)."""
+        return max(0.0, self.score(student) - self.penalty(student))
 
     @property
     def max_score(self) -> float:
@@ -275,7 +332,12 @@ class Ledger:
             (rejected, "results rejected"),
             (len(found.suspicious), "suspicious code"),
         ]
-        return "; ".join(f"{what} ({count})" for count, what in reasons if count)
+        found_reasons = [f"{what} ({count})" for count, what in reasons if count]
+        if entry.late is not None and entry.late.error:
+            found_reasons.append("submission time unreadable")
+        elif entry.late is not None and entry.late.warning:
+            found_reasons.append("no submission time from the exchange")
+        return "; ".join(found_reasons)
 
     def class_data(self) -> ClassData:
         """What the class report reads: the graded questions (gradebook and catalogue) and,
@@ -321,4 +383,16 @@ class Ledger:
                     reason=entry.reason,
                 )
             )
-        return report.ClassData(self.assignment, questions, students)
+        late = {
+            student: {
+                "raw_score": self.score(student),
+                "penalty": self.penalty(student),
+                "final_score": self.final_score(student),
+                **entry.late.to_dict(),
+            }
+            for student, entry in self.entries.items()
+            if student in self.known and entry.graded and entry.late is not None
+            if entry.late.due is not None
+        }
+        similar = [pair.to_dict() for pair in self.similar()]
+        return report.ClassData(self.assignment, questions, students, similar=similar, late=late)
