@@ -1,11 +1,17 @@
 """``course.py grades [assignment]``: grader/grades.csv and grader/grades-by-question.csv, then
 the class report of each assignment.
 
-``grades.csv`` is nbgrader's CSV export plus a ``status`` column and a ``review`` column (why a
-human should read the submission before the grade stands); the scores of a submission that is
-not graded read its status, not 0. ``grades-by-question.csv`` has a row per student and graded
-cell: ``student, assignment, notebook, grade_id, score, max_score, status``. Both read the
-ledger of each assignment, built once and handed to the report.
+``grades.csv`` is nbgrader's CSV export plus a ``status`` column, a ``late`` column (how late,
+``grader/deadlines.py``) and a ``review`` column (why a human should read the submission before
+the grade stands); the scores of a submission that is not graded read its status, not 0.
+``grades-by-question.csv`` has a row per student and graded cell: ``student, assignment,
+notebook, grade_id, score, max_score, status`` and the assignment's ``raw_score``,
+``late_penalty`` and ``final_score``. Both read the ledger of each assignment, built once and
+handed to the report. Before the export the due dates, extensions, submission times and late
+penalties are written into the gradebook (nbgrader's fields), so nbgrader's ``raw_score``,
+``late_submission_penalty`` and ``score`` columns carry them. With a roster
+(``grader/roster.csv``, ``grader/lms.py``) it also writes ``grader/canvas-grades.csv`` and
+``grader/moodle-grades.csv`` and names every student the roster and the gradebook disagree on.
 """
 
 from __future__ import annotations
@@ -18,7 +24,18 @@ from grader.course import Course
 from grader.ledger import Ledger
 from grader.verdicts import Status
 
-BY_QUESTION = ["student", "assignment", "notebook", "grade_id", "score", "max_score", "status"]
+BY_QUESTION = [
+    "student",
+    "assignment",
+    "notebook",
+    "grade_id",
+    "score",
+    "max_score",
+    "status",
+    "raw_score",
+    "late_penalty",
+    "final_score",
+]
 
 
 def _score(score: float | None, status: Status) -> str:
@@ -36,17 +53,41 @@ def run(course: Course, assignment: str | None) -> int:
     totals = course.grader / "grades.csv"
     by_question = course.grader / "grades-by-question.csv"
     with course.gradebook() as gb:
+        assignments = [a.name for a in gb.assignments if assignment in (None, a.name)]
+    ledgers = {name: Ledger.build(course, name) for name in assignments}
+    status = 0
+    with course.gradebook() as gb:
+        for ledger in ledgers.values():
+            status |= apply_deadlines(gb, ledger)
         exporter = CsvExportPlugin(config=course.config)
         exporter.to = str(totals)
         if assignment:
             exporter.assignment = [assignment]
         exporter.export(gb)
-        assignments = [a.name for a in gb.assignments if assignment in (None, a.name)]
-    ledgers = {name: Ledger.build(course, name) for name in assignments}
+        status |= export_lms(course, gb, ledgers, assignment)
+    rows = question_rows(ledgers)
+    _add_status_column(totals, ledgers)
+    with by_question.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(BY_QUESTION)
+        writer.writerows(rows)
+    print(f"wrote {totals.relative_to(course.root)} and {by_question.relative_to(course.root)}")
+    for name, ledger in ledgers.items():
+        status |= report.run(course, name, ledger)
+    return status
+
+
+def question_rows(ledgers: dict[str, Ledger]) -> list[list[str]]:
+    """The rows of grades-by-question.csv (BY_QUESTION), per assignment, student and cell."""
     rows = []
     for name, ledger in ledgers.items():
         for student in sorted(ledger.known):
             entry = ledger.entries[student]
+            totals = [
+                _score(ledger.score(student), entry.status),
+                _score(ledger.penalty(student), entry.status),
+                _score(ledger.final_score(student), entry.status),
+            ]
             for q in ledger.questions:
                 score = entry.grades.get((q.notebook, q.grade_id))
                 rows.append(
@@ -58,17 +99,66 @@ def run(course: Course, assignment: str | None) -> int:
                         _score(score, entry.status),
                         f"{q.max_score:g}",
                         str(entry.status),
+                        *totals,
                     ]
                 )
-    _add_status_column(totals, ledgers)
-    with by_question.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(BY_QUESTION)
-        writer.writerows(rows)
-    print(f"wrote {totals.relative_to(course.root)} and {by_question.relative_to(course.root)}")
+    return rows
+
+
+def apply_deadlines(gb, ledger: Ledger) -> int:
+    """The assignment's due date, and each graded submission's extension, time and penalty,
+    into the gradebook; a warning or an error per student printed (1 if there is an error)."""
+    import sys
+
+    from grader import deadlines
+
+    lates = {s: e.late for s, e in ledger.entries.items() if e.graded and e.late is not None}
+    due = ledger.deadlines.due.get(ledger.assignment)
+    if due is None:
+        return 0  # no due date in grader/deadlines.toml: the gradebook is left as it is
+    deadlines.to_gradebook(gb, ledger.assignment, due, lates)
     status = 0
-    for name, ledger in ledgers.items():
-        status |= report.run(course, name, ledger)
+    for student, late in sorted(lates.items()):
+        if late.error:
+            print(
+                f"error: {ledger.assignment}: {late.error}; no late penalty applied",
+                file=sys.stderr,
+            )
+            status = 1
+        elif late.warning:
+            print(f"warning: {ledger.assignment}: {late.warning}", file=sys.stderr)
+        if late.penalty:
+            print(f"{student}: {ledger.assignment}: {late.words()}, {late.penalty:g} point(s) off")
+    return status
+
+
+def export_lms(course: Course, gb, ledgers: dict[str, Ledger], assignment: str | None) -> int:
+    """Canvas's and Moodle's CSV files from the roster, if there is one; every student the
+    roster and the gradebook disagree on named."""
+    from grader import lms
+
+    roster = course.grader / lms.ROSTER
+    if not roster.is_file():
+        print(f"no roster ({roster.relative_to(course.root)}): no Canvas or Moodle file")
+        return 0
+    graded = {n: {s for s, e in led.entries.items() if e.graded} for n, led in ledgers.items()}
+    status = 0
+    for plugin, file in (
+        (lms.CanvasExport, "canvas-grades.csv"),
+        (lms.MoodleExport, "moodle-grades.csv"),
+    ):
+        exporter = plugin(config=course.config, roster=str(roster), to=str(course.grader / file))
+        exporter.graded = graded
+        if assignment:
+            exporter.assignment = [assignment]
+        try:
+            exporter.export(gb)
+        except lms.RosterError as error:
+            print(f"error: {error}")
+            return 1
+        print(f"wrote {(course.grader / file).relative_to(course.root)}")
+    for problem in exporter.mismatches(gb):
+        print(f"roster: {problem}")
     return status
 
 
@@ -79,12 +169,14 @@ def _add_status_column(path: Path, ledgers: dict[str, Ledger]) -> None:
         rows = list(csv.DictReader(handle))
     if not rows:
         return
-    fields = [*rows[0].keys(), "status", "review"]
+    fields = [*rows[0].keys(), "status", "late", "review"]
     for row in rows:
         ledger = ledgers[row["assignment"]]
         entry = ledger.entries.get(row["student_id"])
         status = entry.status if entry is not None else Status.MISSING
         row["status"] = str(status)
+        late = entry.late if entry is not None and entry.graded else None
+        row["late"] = late.words() if late is not None and late.due is not None else ""
         row["review"] = ledger.review(row["student_id"])
         if status != Status.GRADED:
             for key in ("raw_score", "late_submission_penalty", "score"):
