@@ -119,7 +119,7 @@ class CanvasExport(_LmsExport):
 
     def export(self, gradebook) -> None:
         assignments, rows = self.rows(gradebook)
-        with open(self.to or "canvas-grades.csv", "w", newline="") as handle:
+        with open(self.to or "grades-canvas.csv", "w", newline="") as handle:
             writer = csv.writer(handle)
             head = ["Student", "ID", "SIS User ID", "SIS Login ID", "Section"]
             writer.writerow(head + [name for name, _ in assignments])
@@ -138,7 +138,7 @@ class MoodleExport(_LmsExport):
 
     def export(self, gradebook) -> None:
         assignments, rows = self.rows(gradebook)
-        with open(self.to or "moodle-grades.csv", "w", newline="") as handle:
+        with open(self.to or "grades-moodle.csv", "w", newline="") as handle:
             writer = csv.writer(handle)
             writer.writerow(["ID number", "Full name"] + [name for name, _ in assignments])
             for member, scores in rows:

@@ -10,8 +10,8 @@ notebook, grade_id, score, max_score, status`` and the assignment's ``raw_score`
 handed to the report. Before the export the due dates, extensions, submission times and late
 penalties are written into the gradebook (nbgrader's fields), so nbgrader's ``raw_score``,
 ``late_submission_penalty`` and ``score`` columns carry them. With a roster
-(``grader/roster.csv``, ``grader/lms.py``) it also writes ``grader/canvas-grades.csv`` and
-``grader/moodle-grades.csv`` and names every student the roster and the gradebook disagree on.
+(``grader/roster.csv``, ``grader/lms.py``) it also writes ``grader/grades-canvas.csv`` and
+``grader/grades-moodle.csv`` and names every student the roster and the gradebook disagree on.
 """
 
 from __future__ import annotations
@@ -144,8 +144,8 @@ def export_lms(course: Course, gb, ledgers: dict[str, Ledger], assignment: str |
     graded = {n: {s for s, e in led.entries.items() if e.graded} for n, led in ledgers.items()}
     status = 0
     for plugin, file in (
-        (lms.CanvasExport, "canvas-grades.csv"),
-        (lms.MoodleExport, "moodle-grades.csv"),
+        (lms.CanvasExport, "grades-canvas.csv"),
+        (lms.MoodleExport, "grades-moodle.csv"),
     ):
         exporter = plugin(config=course.config, roster=str(roster), to=str(course.grader / file))
         exporter.graded = graded
