@@ -44,18 +44,25 @@ HINT = "Drag to turn, scroll to zoom, double-click to reset the view."
 
 
 def _plain(value: Any) -> Any:
-    """The figure's JSON with arrays as lists of numbers rounded to ``DECIMALS`` (plotly would
-    write numpy arrays as base64 typed arrays)."""
+    """The figure's JSON with arrays as lists of numbers rounded to ``DECIMALS`` and NaN as null
+    (plotly writes numpy arrays as base64 typed arrays, ``{"dtype", "bdata", "shape"}``)."""
+    if isinstance(value, dict) and set(value) <= {"dtype", "bdata", "shape"} and "bdata" in value:
+        array = np.frombuffer(base64.b64decode(value["bdata"]), dtype=np.dtype(value["dtype"]))
+        if "shape" in value:
+            array = array.reshape([int(n) for n in str(value["shape"]).split(",")])
+        return _plain(array)
     if isinstance(value, dict):
         return {key: _plain(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(item) for item in value]
     if isinstance(value, np.ndarray):
-        if value.dtype.kind == "f":
-            return np.round(value, DECIMALS).tolist()
+        if value.dtype.kind == "f":  # NaN (a gap in a line) becomes null
+            rounded = np.round(value, DECIMALS).astype(object)
+            rounded[np.isnan(value)] = None
+            return rounded.tolist()
         return value.tolist()
     if isinstance(value, (float, np.floating)):
-        return round(float(value), DECIMALS)
+        return None if np.isnan(value) else round(float(value), DECIMALS)
     if isinstance(value, np.integer):
         return int(value)
     return value
@@ -72,9 +79,9 @@ def slider_frames(
 ) -> None:
     """Add to ``fig`` one frame per slider step and the slider that shows them.
 
-    ``frames[k]`` holds the new data (``x``, ``y``, ``z``, ...) of the traces ``traces`` at step
-    ``k``; the figure's own data must be that of step ``active``. The slider animates to a frame
-    with no transition (a 3-D scene is redrawn), so it works without a kernel.
+    ``frames[k]`` holds the new data (``x``, ``y``, ``z``, ...) of the 3-D scatter traces
+    ``traces`` at step ``k``; the figure's own data must be that of step ``active``. The slider
+    animates to a frame with no transition (a 3-D scene is redrawn): no kernel is needed.
     """
     import plotly.graph_objects as go
 
@@ -83,7 +90,8 @@ def slider_frames(
     if any(len(frame) != len(traces) for frame in frames):
         raise ValueError(f"every frame must update the {len(traces)} traces {traces}")
     fig.frames = [
-        go.Frame(name=str(k), data=frame, traces=traces) for k, frame in enumerate(frames)
+        go.Frame(name=str(k), data=[{"type": "scatter3d", **d} for d in frame], traces=traces)
+        for k, frame in enumerate(frames)
     ]
     step_args = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}}
     step_args["transition"] = {"duration": 0}
@@ -121,7 +129,7 @@ def _static_png(spec: dict[str, Any], title: str) -> str:
             label = None
         if "markers" in mode:
             color = marker.get("color", f"C{k % 10}")
-            size = float(marker.get("size", 6))
+            size = np.asarray(marker.get("size", 6), dtype=float)  # one, or one per point
             alpha = marker.get("opacity", trace.get("opacity", 1.0))
             ax.scatter(x, y, z, s=size**2 * 0.5, color=color, alpha=alpha, label=label)
     scene = spec["layout"].get("scene", {})
@@ -185,9 +193,7 @@ def interactive_figure(
 # --------------------------------------------------------------------------- the extension
 
 
-def _page_assets(
-    app: Any, pagename: str, templatename: str, context: dict, doctree: Any
-) -> None:
+def _page_assets(app: Any, pagename: str, templatename: str, context: dict, doctree: Any) -> None:
     """plotly.js, figure3d.js and figure3d.css on the pages that hold a figure, only."""
     if MARKER not in context.get("body", ""):
         return
