@@ -468,6 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         size = args.class_size or (20 if smoke else REPORT_CLASS)
         progress(f"class report, {size} students")
         sections.append(report_table(report_cost.report_cost(size)))
+        sections.append(importlib.import_module("bench.similarity_cost").section(size, progress))
     if not args.skip_book:
         progress("book: clean build, cached rebuild")
         sections.append(book_table(book_build.book(smoke=smoke)))
