@@ -181,3 +181,48 @@ def similar(
         pairs.append(Pair(students, assignment, score, cells))
     pairs.sort(key=lambda p: (-p.score, p.students))
     return pairs
+
+
+def _marked(code: str, ranges: list[list[int]]) -> str:
+    """The code as HTML with the matching ranges in <mark>."""
+    import html
+
+    out, at = [], 0
+    for start, stop in sorted(ranges):
+        start = max(start, at)
+        if start >= stop:
+            continue
+        out += [html.escape(code[at:start]), f"<mark>{html.escape(code[start:stop])}</mark>"]
+        at = stop
+    out.append(html.escape(code[at:]))
+    return "".join(out)
+
+
+def render(pairs: list[dict], threshold: float = THRESHOLD) -> str:
+    """The class report's section on similar submissions (pairs as ``Pair.to_dict`` gives)."""
+    import html
+
+    e = html.escape
+    out = [
+        '<h2 id="similar">Similar submissions</h2>',
+        "<p>A lead for a person to read, never a grade: pairs of students whose answer cells "
+        f"share at least {threshold:.0%} of one side's code (names, comments and blank lines "
+        "ignored, the released skeleton not counted; copydetect's winnowing). Code written "
+        "apart can match where there is one natural way to write it; the marked parts are what "
+        "matched.</p>",
+    ]
+    if not pairs:
+        out.append("<p>None above the threshold.</p>")
+        return "\n".join(out)
+    for pair in pairs:
+        a, b = pair["students"]
+        out.append(f"<h3>{e(a)} and {e(b)}: {pair['score']:.0%}</h3>")
+        out.append(f"<table><tr><th>cell</th><th>{e(a)}</th><th>{e(b)}</th></tr>")
+        for cell in pair["cells"]:
+            left, right = (_marked(c, m) for c, m in zip(cell["code"], cell["marked"], strict=True))
+            out.append(
+                f"<tr><td>{e(cell['cell'])}</td><td><pre>{left}</pre></td>"
+                f"<td><pre>{right}</pre></td></tr>"
+            )
+        out.append("</table>")
+    return "\n".join(out)
