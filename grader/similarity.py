@@ -107,18 +107,29 @@ def _document(answers: Answers, order: list[str]) -> tuple[str, list[tuple[str, 
 
 
 def _fingerprint(text: str, window: int, boilerplate: np.ndarray | None = None):
-    from copydetect import CodeFingerprint
+    """copydetect's fingerprint of ``text`` without the ``boilerplate`` hashes.
 
-    return CodeFingerprint(
-        "answers.py", K, window, boilerplate=boilerplate, language="python", fp=io.StringIO(text)
-    )
+    The boilerplate is removed here, not by copydetect: it drops boilerplate with
+    ``np.intersect1d(..., assume_unique=True)`` over winnowed hashes that repeat when a
+    cell repeats code, and then keeps some of them (copydetect 0.5.0)."""
+    from copydetect import CodeFingerprint
+    from copydetect.utils import get_token_coverage
+
+    found = CodeFingerprint("answers.py", K, window, language="python", fp=io.StringIO(text))
+    if boilerplate is not None and len(boilerplate):
+        drop = set(boilerplate.tolist())
+        found.hashes = found.hashes - drop
+        found.hash_idx = {h: i for h, i in found.hash_idx.items() if h not in drop}
+        found.token_coverage = get_token_coverage(found.hash_idx, K, len(found.filtered_code))
+    return found
 
 
 def boilerplate_hashes(skeleton: dict[str, str]) -> np.ndarray:
     """Every k-gram hash of the released answer cells (window 1: all of them, as copydetect
     takes its boilerplate)."""
     hashes: set = set()
-    for code in skeleton.values():
+    whole, _ = _document(Answers("", skeleton), list(skeleton))  # and across the cells' joins
+    for code in [*skeleton.values(), whole]:
         hashes |= _fingerprint(code, 1).hashes
     return np.array(sorted(hashes))
 
