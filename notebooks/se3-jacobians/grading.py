@@ -1,0 +1,1 @@
+../../grader/kernel/grading.py
