@@ -19,6 +19,8 @@ exclude_patterns:
   - notebooks/so3-exp-log/**
   - notebooks/se3-exp-log
   - notebooks/se3-exp-log/**
+  - notebooks/se3-jacobians
+  - notebooks/se3-jacobians/**
   - tests
   - tests/**
   - bench
@@ -40,6 +42,7 @@ execute:
   exclude_patterns:
     - notebooks/so3-exp-log/*
     - notebooks/se3-exp-log/*
+    - notebooks/se3-jacobians/*
 
 parse:
   myst_enable_extensions:
