@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import shlex
+import shutil
 import signal
 import stat
 import subprocess
@@ -52,10 +53,10 @@ def shown_paths() -> list[Path]:
     return sorted({Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve(), DEPLOY})
 
 
-def namespace(command: list[str], closed: dict[Path, Path]) -> list[str]:
+def namespace(command: list[str], closed: dict[Path, Path], aside: Path) -> list[str]:
     """``command`` in a private mount namespace where each closed folder is an empty tmpfs
-    (mode 0755) with the paths of ``closed`` bound back at their places."""
-    aside = Path(tempfile.mkdtemp(prefix="so3-hub-"))  # outside every closed folder
+    (mode 0755) with the paths of ``closed`` bound back at their places (through ``aside``,
+    an empty folder outside them)."""
     script, args = [], []
     for index, path in enumerate(closed):
         (aside / str(index)).mkdir(parents=True, exist_ok=True)
@@ -106,10 +107,15 @@ def start() -> int:
     if running():
         print(f"a hub already runs (pid {running()}): make hub-stop first", file=sys.stderr)
         return 1
+    url = hub_url()
+    if answers(url):
+        print(f"something already answers on {url}: set HUB_PORT", file=sys.stderr)
+        return 1
     STATE.mkdir(parents=True, exist_ok=True)
     STATE.chmod(0o700)  # the cookie secret and the hub's database
     closed = {p: a for p in shown_paths() if (a := closed_ancestor(p)) is not None}
     command = [str(JUPYTERHUB), "-f", str(DEPLOY / "jupyterhub_config.py")]
+    aside = None
     if closed:
         where = ", ".join(f"{p} (in {a})" for p, a in closed.items())
         if os.environ.get("SO3_HUB_SHOW_CLOSED") != "1":
@@ -120,17 +126,23 @@ def start() -> int:
                 file=sys.stderr,
             )
             return 1
-        command = namespace(command, closed)
-    url = hub_url()
-    if answers(url):
-        print(f"something already answers on {url}: set HUB_PORT", file=sys.stderr)
-        return 1
+        aside = Path(tempfile.mkdtemp(prefix="so3-hub-"))  # outside every closed folder
+        command = namespace(command, closed, aside)
     with LOG.open("ab") as log:
         hub = subprocess.Popen(
             command, cwd=STATE, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
             start_new_session=True,
         )  # fmt: skip
     PID.write_text(f"{hub.pid}\n")
+    try:
+        return wait(hub, url)
+    finally:
+        if aside:  # the namespace is made at once; outside it the folder is empty
+            shutil.rmtree(aside, ignore_errors=True)
+
+
+def wait(hub: subprocess.Popen, url: str) -> int:
+    """0 once the hub answers on ``url``; otherwise it is stopped and 1."""
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline and hub.poll() is None:
         if answers(url):
