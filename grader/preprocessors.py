@@ -35,7 +35,7 @@ from nbformat import NotebookNode
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
 from nbgrader.utils import is_grade
-from traitlets import Integer, Unicode
+from traitlets import Dict, Integer, Unicode
 
 from grader.catalogue import Assignment, verdict
 from grader.feedback import summary
@@ -489,8 +489,15 @@ class FeedbackSummary(NbGraderPreprocessor):
         "book built in the course folder, seen from the feedback folder)",
     ).tag(config=True)
 
+    lateness = Dict(
+        {}, help="student id -> how late the submission was, in words (set by the feedback "
+        "command from the deadlines; a student not named: nothing said)",
+    ).tag(config=True)  # fmt: skip
+
     def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
         record = record_of_resources(self.record_directory, resources) or Record()
         base = self.book_url or os.environ.get("SO3_BOOK_URL", "../../../../_build/html")
         resources["course_summary"] = summary(nb, record.verdicts, base)
+        student = resources.get("nbgrader", {}).get("student", "")
+        resources["course_summary"]["late"] = self.lateness.get(student, "")
         return nb, resources

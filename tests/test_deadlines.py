@@ -212,3 +212,29 @@ def test_gradebook_and_nbgrader_export(course_deadlines, tmp_path) -> None:
     assert rows["ontime"]["late_submission_penalty"] == "0.0"
     assert rows["ontime"]["score"] == "20.0"
     assert rows["late"]["duedate"] == "2027-03-01 22:59:00"
+
+
+def test_the_feedback_says_how_late_and_what_it_cost(course_deadlines, tmp_path) -> None:
+    """The feedback command's words per student (``lateness``) reach the summary of each
+    student's page (``FeedbackSummary``), and only that student's."""
+    from types import SimpleNamespace
+
+    from nbformat.v4 import new_notebook
+
+    from grader.commands.feedback import lateness
+    from grader.preprocessors import FeedbackSummary
+
+    entries = {
+        "late": SimpleNamespace(
+            late=late(course_deadlines, tmp_path, "late", DUE + timedelta(hours=2))
+        ),
+        "ontime": SimpleNamespace(late=late(course_deadlines, tmp_path, "ontime", DUE)),
+        "nodue": SimpleNamespace(late=None),
+    }
+    words = lateness(SimpleNamespace(entries=entries), ["late", "ontime", "nodue"])
+    assert words == {"late": "2 h 0 min late: 4 point(s) off", "ontime": "on time"}
+    summary = FeedbackSummary(lateness=words, record_directory=str(tmp_path / "records"))
+    for student, said in (("late", words["late"]), ("nodue", "")):
+        resources = {"nbgrader": {"student": student, "assignment": "a1", "notebook": "a1"}}
+        _nb, found = summary.preprocess(new_notebook(), resources)
+        assert found["course_summary"]["late"] == said

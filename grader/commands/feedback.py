@@ -6,6 +6,7 @@ MathJax copied beside it."""
 from __future__ import annotations
 
 from grader.commands import last_error
+from grader.commands.grades import apply_deadlines
 from grader.course import Course
 from grader.feedback import copy_mathjax
 from grader.ledger import Ledger
@@ -26,6 +27,21 @@ def generate_feedback(course: Course, assignment: str, student: str) -> dict:
         return capture_log(app)
 
 
+def lateness(ledger: Ledger, students: list[str]) -> dict[str, str]:
+    """Per student with a due date, how late the submission was and what it cost, in words
+    (e.g. "2 h 5 min late: 3 point(s) off", "on time")."""
+    found = {}
+    for student in students:
+        late = ledger.entries[student].late
+        if late is None or late.due is None:
+            continue
+        text = late.words()
+        if late.penalty and not late.error:
+            text += f": {late.penalty:g} point(s) off"
+        found[student] = text
+    return found
+
+
 def run(course: Course, assignment: str, ledger: Ledger | None = None) -> int:
     """Feedback HTML for every graded submission (hidden tests stripped by the config)."""
     from nbgrader.api import MissingEntry
@@ -35,6 +51,10 @@ def run(course: Course, assignment: str, ledger: Ledger | None = None) -> int:
         students = [s for s in ledger.submitted() if ledger.entries[s].graded]
     except MissingEntry:
         students = []
+    if students:  # the penalties into the gradebook (nbgrader's line), the lateness in words
+        with course.gradebook() as gb:
+            apply_deadlines(gb, ledger)
+        course.config.FeedbackSummary.lateness = lateness(ledger, students)
     failed = []
     for student in students:
         result = generate_feedback(course, assignment, student)
