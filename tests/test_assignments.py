@@ -387,7 +387,7 @@ def test_the_grader_judges_results_with_the_reference_and_names_the_worst_input(
     rows[worst] = [None, grading.problem("raised", "raised ZeroDivisionError: by zero", error="Z")]
     found = assignment.judge(test, [payload])
     assert "the function raised ZeroDivisionError: by zero" in " ".join(found.message.split())
-    assert "the function raised Z " in found.public_message  # without the student's text
+    assert "the function raised Z " in " ".join(found.public_message.split())  # not their text
     assert "by zero" not in " ".join(found.public_message.split())
     shortcut = grading.problem("shortcut", "calls scipy.linalg.expm", routine="scipy.linalg.expm")
     found = assignment.judge(test, [{"grade_id": test.grade_id, "results": [[None, shortcut]]}])

@@ -1,4 +1,3 @@
-# ruff: noqa: N803, N806  (the names of the book: T, R, S for transforms, rotations, covariances)
 """Input generators and known wrong answers of the graded tests of se3-jacobians (named by
 ``catalogue.toml``; instructor side only).
 
