@@ -54,6 +54,7 @@ NOTEBOOK = "so3_exp_log"
 COURSE_ID = load_config().CourseDirectory.course_id
 TAG = f"{os.getpid() % 100_000}"
 INSTRUCTOR, ADA, BO = f"so3hi{TAG}", f"so3ha{TAG}", f"so3hb{TAG}"
+LABEL = {ADA: "ada", BO: "bo"}  # in the screenshots' names
 STUDENTS = f"so3hs{TAG}"  # the Unix group of the students
 BUG = "hat_transposed"  # bo's mistake (notebooks/so3-exp-log/mistakes.toml)
 MISTAKES = {m.name: m for m in mistakes(NOTEBOOKS / ASSIGNMENT)}
@@ -258,7 +259,9 @@ def fetched_row(page: Page) -> object:
 
 
 def submitted_rows(page: Page) -> object:
-    return page.locator("#submitted_assignments_list .list_item").filter(has_text=ASSIGNMENT)
+    """The submissions listed under Submitted assignments (one line per time stamp)."""
+    stamp = re.compile(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d\.\d+ UTC")
+    return page.locator("#submitted_assignments_list").get_by_text(stamp)
 
 
 def submit(page: Page, times: int) -> None:
@@ -279,17 +282,17 @@ def validate(page: Page, name: str) -> str:
 
 
 def student_works(page: Page, hub: Hub, student: Account, answers: dict, submits: int) -> str:
-    """Log in, fetch, answer, validate, submit (``submits`` times, the first one blank if
+    """(Logged in:) fetch, answer, validate, submit (``submits`` times, the first one blank if
     twice): the validation's text."""
-    log_in(page, hub, student, name=f"{student.name}-login")
+    name = LABEL[student.name]
     page.wait_for_url(re.compile(rf"/user/{student.name}/lab"), timeout=WAIT_MS)
     expect(page.get_by_text("Nbgrader", exact=True)).to_be_visible(timeout=WAIT_MS)
-    shot(page, f"{student.name}-lab")
+    shot(page, f"{name}-lab")
     open_assignments(page)
     released = page.locator("#released_assignments_list .list_item").filter(has_text=ASSIGNMENT)
     released.get_by_role("button", name="Fetch").click()
     expect(fetched_row(page)).to_have_count(1, timeout=WAIT_MS)
-    shot(page, f"{student.name}-fetched")
+    shot(page, f"{name}-fetched")
     if submits == 2:
         submit(page, 1)  # the notebook as fetched
     base = f"/user/{student.name}/"
@@ -297,27 +300,26 @@ def student_works(page: Page, hub: Hub, student: Account, answers: dict, submits
         WRITE_ANSWERS, [base, f"{ASSIGNMENT}/{NOTEBOOK}.ipynb", answers]
     )
     assert (written, status) == (len(answers), 200)
-    page.locator("#fetched_assignments_list").get_by_text(NOTEBOOK, exact=True).first.click()
+    fetched_row(page).get_by_text(ASSIGNMENT).first.click()  # its notebooks
+    link = page.locator("#fetched_assignments_list").get_by_text(NOTEBOOK, exact=True).first
+    link.click()
     expect(page.locator(".validate-button").first).to_be_visible(timeout=WAIT_MS)
-    shot(page, f"{student.name}-notebook")
-    text = validate(page, student.name)
+    shot(page, f"{name}-notebook")
+    text = validate(page, name)
     open_assignments(page)
     submit(page, submits)
-    shot(page, f"{student.name}-submitted")
+    shot(page, f"{name}-submitted")
     return text
 
 
 def feedback_page(page: Page, hub: Hub, student: Account) -> dict:
     """Fetch Feedback in the Assignments tab, then the page it brought, through the server."""
     open_assignments(page)
-    newest = submitted_rows(page).last
     page.locator("#submitted_assignments_list").get_by_role(
         "button", name="Fetch Feedback"
     ).first.click()
     expect(page.get_by_text("(view feedback)")).to_have_count(1, timeout=WAIT_MS)
-    shot(page, f"{student.name}-feedback-fetched")
-    stamp = newest.locator(".item_name, span").first.inner_text()
-    assert stamp
+    shot(page, f"{LABEL[student.name]}-feedback-fetched")
     pages = sorted((student.home / ASSIGNMENT / "feedback").glob(f"*/{NOTEBOOK}.html"))
     assert len(pages) == 1, pages  # its newest submission's, none of the other's
     relative = pages[0].relative_to(student.home).as_posix()
@@ -326,7 +328,7 @@ def feedback_page(page: Page, hub: Hub, student: Account) -> dict:
     view.wait_for_function(MATH_READY_JS, timeout=WAIT_MS)
     found = view.evaluate(MATH_JS)
     found["text"] = view.inner_text("body")
-    shot(view, f"{student.name}-feedback")
+    shot(view, f"{LABEL[student.name]}-feedback")
     view.close()
     return found
 
@@ -362,6 +364,8 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
         )
         try:
             pages = {name: browser.new_context(viewport=VIEW).new_page() for name in (ADA, BO)}
+            for name in (ADA, BO):  # both spawn at once
+                log_in(pages[name], hub, hub.students[name], name=f"{LABEL[name]}-login")
             validated = {
                 ADA: student_works(pages[ADA], hub, ada, answers, submits=1),
                 BO: student_works(pages[BO], hub, bo, bug, submits=2),
