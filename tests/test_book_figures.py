@@ -154,7 +154,7 @@ FIGURE_STATE_JS = """
   const figure = document.getElementById(id);
   const gd = figure.querySelector('.figure3d-plot');
   const canvas = gd.querySelector('canvas');
-  const eye = gd._fullLayout.scene.camera.eye;
+  const eye = gd._fullLayout.scene._scene.getCamera().eye;  // the live camera
   const slider = gd._fullLayout.sliders[0];
   return {
     drawn: figure.classList.contains('figure3d-drawn'),
