@@ -160,13 +160,14 @@ class Hub:
     state: Path
     log: list[str]
 
-    def instructor_runs(self, *command: str) -> str:
-        """``python -m grader.course <command> so3-exp-log`` as the instructor, in the course."""
+    def instructor_runs(self, command: str, *options: str) -> str:
+        """``python -m grader.course <command> so3-exp-log [options]`` (what ``make <command>``
+        runs) as the instructor, in the course."""
         env = {"SO3_EXCHANGE": str(self.exchange), "PYTHONWARNINGS": "ignore"}
         result = self.instructor.run(
-            "-m", "grader.course", *command, ASSIGNMENT, cwd=self.course, env=env
+            "-m", "grader.course", command, ASSIGNMENT, *options, cwd=self.course, env=env
         )
-        self.log.append(f"$ make {command[0]}\n{result.stdout}")
+        self.log.append(f"$ make {command}\n{result.stdout}")
         return result.stdout
 
 

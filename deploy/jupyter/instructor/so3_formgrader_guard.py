@@ -37,7 +37,7 @@ class RefuseAutograde(JupyterHandler):
     def post(self, assignment: str, student: str) -> None:
         self.log.warning("formgrader autograde of %s for %s refused", assignment, student)
         message = REFUSAL.format(assignment=assignment)
-        self.set_header("Content-Type", "application/json")
+        # a JSON text as nbgrader's own handler writes it (its page parses the text itself)
         self.finish(json.dumps({"success": False, "log": message, "error": message}))
 
 
