@@ -54,6 +54,12 @@ CHROMIUM_ARGS = [
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
+    # nothing leaves the local server: every other host goes to a proxy that is not there (the
+    # test records such requests and fails on them). Playwright's request routing would do it
+    # too, but it turns the HTTP cache off, so each page fetched and compiled MathJax, plotly.js
+    # and the theme again (three quarters of the test's time).
+    "--proxy-server=http://127.0.0.1:9",
+    "--proxy-bypass-list=127.0.0.1",
 ]
 FORBIDDEN_MARKERS = ["BEGIN SOLUTION", "BEGIN HIDDEN TESTS"]
 MIN_SOLUTION_LINE = 25  # non-space characters for a solution line to count as nontrivial
@@ -278,8 +284,15 @@ def ids_of(path: Path) -> frozenset[str]:
 
 
 class QuietHandler(SimpleHTTPRequestHandler):
+    """The built book, served without a log and cacheable (the browser test takes each asset
+    once from the server, then from the browser's cache)."""
+
     def log_message(self, format: str, *args: object) -> None:
         pass
+
+    def end_headers(self) -> None:
+        self.send_header("Cache-Control", "max-age=3600")
+        super().end_headers()
 
 
 @pytest.fixture(scope="module")
@@ -460,9 +473,9 @@ async () => {
 class QuietNetwork:
     """The requests of a browser context, to wait until none is open nor was for a while.
 
-    Playwright's "networkidle" load state comes from Chromium's lifecycle events, and with the
-    request routing of the test it now and then fails to arrive after a page whose requests all
-    finished (it timed out on about one run in two on a busy machine)."""
+    Playwright's "networkidle" load state comes from Chromium's lifecycle events, and with
+    request routing (which the test used then) it now and then failed to arrive after a page
+    whose requests all finished (it timed out on about one run in two on a busy machine)."""
 
     def __init__(self, context: object, quiet: float = 0.5) -> None:
         self.pending: dict[object, str] = {}
@@ -516,15 +529,8 @@ def test_book_in_headless_chromium(server: str) -> None:
             )
             context.on("request", lambda r: requests.append(r.url))
             network = QuietNetwork(context)
-            # nothing may leave the local server: record such requests (above) and abort them
-            context.route(
-                "**/*",
-                lambda route: (
-                    route.continue_()
-                    if urlsplit(route.request.url).hostname == "127.0.0.1"
-                    else route.abort()
-                ),
-            )
+            # nothing may leave the local server: such requests are recorded (above) and fail
+            # at the proxy of CHROMIUM_ARGS
             context.on(
                 "response",
                 lambda r: failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
