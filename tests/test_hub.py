@@ -77,8 +77,20 @@ WRITE_ANSWERS = """async ([base, path, answers]) => {
         body: JSON.stringify({type: 'notebook', format: 'json', content: nb.content})});
     return [written, put.status];
 }"""
-# In the page: the status of a GET (the session's cookies; no redirect followed).
-STATUS_OF = """async (url) => (await fetch(url, {redirect: 'manual'})).status"""
+# As a student: what listing each folder on stdin gives ('ok' or the error's name).
+PROBE = """import json, os, sys
+found = {}
+for path in json.load(sys.stdin):
+    try:
+        os.listdir(path)
+        found[path] = "ok"
+    except OSError as error:
+        found[path] = type(error).__name__
+print(json.dumps(found))
+"""
+# In the page: the status of a GET with the session's cookies, after the redirects (through
+# the hub's OAuth, which refuses an account without access).
+STATUS_OF = """async (url) => (await fetch(url)).status"""
 
 
 class Account:
@@ -96,15 +108,18 @@ class Account:
         self.uid, self.gid = entry.pw_uid, entry.pw_gid
         self.home.chmod(0o700)
 
-    def run(self, *args: str, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+    def run(
+        self, *args: str, cwd: Path, env: dict[str, str], stdin: str = ""
+    ) -> subprocess.CompletedProcess:
         """This Python with ``args`` as the account itself, with only ``env`` (and its own)."""
         env = {"HOME": str(self.home), "USER": self.name, "LOGNAME": self.name,
                "PATH": f"{PYTHON.parent}:/usr/bin:/bin", "LANG": "C.UTF-8", **env}  # fmt: skip
         stage = self.home.parent.parent / "stage" / self.name
         command = as_user([str(PYTHON), *args], uid=self.uid, gid=self.gid, env=env, stage=stage)
         result = subprocess.run(
-            command, cwd=cwd, capture_output=True, text=True, timeout=300, check=False
-        )
+            command, cwd=cwd, input=stdin, capture_output=True, text=True, timeout=300,
+            check=False,
+        )  # fmt: skip
         assert result.returncode == 0, f"{self.name}: {args}\n{result.stdout}\n{result.stderr}"
         return result
 
@@ -403,10 +418,14 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
             rows.filter(has_text=BO).locator(".autograde a").click()
             modal = teacher.locator("#error-modal")
             expect(modal).to_be_visible(timeout=WAIT_MS)
-            assert "make autograde" in modal.inner_text()
+            expect(modal).to_have_class(re.compile(r"\bin\b"))  # faded in
+            teacher.wait_for_timeout(500)  # the end of the fade (the picture)
+            assert "make autograde ASSIGNMENT=so3-exp-log" in modal.inner_text()
             shot(teacher, "formgrader-autograde-refused")
             modal.get_by_role("button").last.click()
             expect(rows.filter(has_text=BO).locator(".score")).to_have_text(shown[BO])
+            graded = hub.course / "grader" / "autograded" / BO / ASSIGNMENT
+            assert (graded / ".grading-run.json").is_file()  # make autograde's grade stays
 
             out["feedback"] = hub.instructor_runs("feedback")
             out["return"] = hub.instructor_runs("return-feedback")
@@ -428,15 +447,21 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
             expect(page.locator("body")).to_contain_text("403", timeout=WAIT_MS)
             shot(page, "student-formgrader-refused")
             api = f"{hub.url}{FORMGRADER}/api/submissions/{ASSIGNMENT}"
-            assert page.evaluate(STATUS_OF, api) in (302, 403, 0)
+            assert page.evaluate(STATUS_OF, api) == 403
             theirs = f"{hub.url}/user/{BO}/api/contents/{ASSIGNMENT}/{NOTEBOOK}.ipynb"
-            assert page.evaluate(STATUS_OF, theirs) in (302, 403, 0)
+            assert page.evaluate(STATUS_OF, theirs) == 403
             page.goto(f"{hub.url}/user/{BO}/lab")
             expect(page.locator("body")).to_contain_text("403", timeout=WAIT_MS)
             outside = f"{hub.url}/user/{ADA}/api/contents/..%2F{BO}"
             assert page.evaluate(STATUS_OF, outside) in (400, 403, 404)
         finally:
             browser.close()
+    # and through Unix permissions, as the student itself (a kernel or a terminal could)
+    closed = [hub.course / "grader", hub.course / "solutions", hub.course / "notebooks",
+              hub.students[BO].home, hub.exchange / COURSE_ID / "inbound"]  # fmt: skip
+    ada = hub.students[ADA]
+    found = ada.run("-c", PROBE, cwd=ada.home, env={}, stdin=json.dumps([str(p) for p in closed]))
+    assert set(json.loads(found.stdout).values()) == {"PermissionError"}, found.stdout
     for name, student in hub.students.items():  # each server runs as its user
         servers = [pid for pid in student.processes() if b"jupyterhub-singleuser" in
                    Path(f"/proc/{pid}/cmdline").read_bytes()]  # fmt: skip

@@ -24,9 +24,10 @@ from tornado.web import _ApplicationRouter
 
 ROUTE = r"/formgrader/api/submission/([^/]+)/([^/]+)/autograde"
 REFUSAL = (
-    "The formgrader does not grade this course. Grade on the grading host with "
-    "`make autograde` (ASSIGNMENT={assignment}): it runs every submission in the sandbox and "
-    "records each grade in one transaction; the formgrader then shows the grades."
+    "The formgrader does not grade this course.\n"
+    "Grade in the course folder with `make autograde ASSIGNMENT={assignment}`:\n"
+    "it runs every submission in the sandbox and records each grade in one\n"
+    "transaction; the formgrader then shows the grades."
 )
 
 
