@@ -8,8 +8,8 @@ included), but not the course's grading engine (grader/autograde.py): no private
 folder and gradebook per submission, no single transaction, no commit marker. Before it runs a
 cell it removes the submission's autograded folder, so one click would also take away a grade
 `make autograde` recorded. The route is answered here instead, before nbgrader's handler sees
-it, in the JSON nbgrader's page reads (``success``, ``log``, ``error``); nothing is graded,
-copied or removed.
+it, in the JSON nbgrader's page reads (``success``, ``log``, ``error``; the page shows the
+log); nothing is graded, copied or removed.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class RefuseAutograde(JupyterHandler):
         self.log.warning("formgrader autograde of %s for %s refused", assignment, student)
         message = REFUSAL.format(assignment=assignment)
         # a JSON text as nbgrader's own handler writes it (its page parses the text itself)
-        self.finish(json.dumps({"success": False, "log": message, "error": message}))
+        self.finish(json.dumps({"success": False, "log": message, "error": ""}))
 
 
 def _jupyter_server_extension_points() -> list[dict]:
