@@ -77,13 +77,31 @@ def test_one_release_puts_every_assignment_in_the_gradebook_with_its_points(batc
         assert visible and all(max_scores[g] == 0 for g in visible)
 
 
+def solution_lines(source: str) -> list[str]:
+    """The lines nbgrader replaces in an answer cell: those between its solution delimiters
+    (the def line and the docstring above them are the student's), or, in a cell without
+    delimiters, every line."""
+    lines = source.splitlines()
+    if not any("### BEGIN SOLUTION" in line for line in lines):
+        return lines
+    found, inside = [], False
+    for line in lines:
+        if "### BEGIN SOLUTION" in line or "### END SOLUTION" in line:
+            inside = "BEGIN" in line
+        elif inside:
+            found.append(line)
+    return found
+
+
 def hidden_material(a: Assignment) -> list[str]:
     """Strings that only the instructor may see: hidden inputs, hidden-test and solution lines."""
     strings = ["BEGIN HIDDEN TESTS", "BEGIN SOLUTION", "END SOLUTION", "grading.report("]
-    for code in a.answers.values():
+    for cell in a.source.cells:
+        if not cell.metadata.get("nbgrader", {}).get("solution"):
+            continue
         strings += [
             line.strip()
-            for line in code.splitlines()
+            for line in solution_lines(cell.source)
             if len(line.strip()) > 25 and not line.strip().startswith(("def ", '"""'))
         ]
     return strings
@@ -236,6 +254,9 @@ def test_grades_by_question_has_every_grade_cell_per_student(batch, assignment) 
         "score",
         "max_score",
         "status",
+        "raw_score",
+        "late_penalty",
+        "final_score",
     ]
     grade_ids = {
         c.metadata.nbgrader.grade_id
