@@ -182,7 +182,7 @@ class Hub:
         result = self.instructor.run(
             "-m", "grader.course", command, ASSIGNMENT, *options, cwd=self.course, env=env
         )
-        self.log.append(f"$ make {command}\n{result.stdout}")
+        self.log.append(f"$ make {command}\n{result.stdout}{result.stderr}")
         return result.stdout
 
 
@@ -466,4 +466,4 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
         servers = [pid for pid in student.processes() if b"jupyterhub-singleuser" in
                    Path(f"/proc/{pid}/cmdline").read_bytes()]  # fmt: skip
         assert servers, name
-    (ARTIFACTS / "commands.log").write_text("\n".join(hub.log + list(out.values())))
+    (ARTIFACTS / "commands.log").write_text("\n".join(hub.log))
