@@ -101,6 +101,9 @@ def start() -> int:
     if os.geteuid() != 0:
         print("make hub runs as root (PAM and the local spawner need it)", file=sys.stderr)
         return 1
+    if not os.environ.get("SO3_HUB_INSTRUCTORS"):
+        print("set SO3_HUB_INSTRUCTORS to the instructors' accounts (a,b,...)", file=sys.stderr)
+        return 1
     if not PROXY.is_file():
         print(f"no {PROXY}: run `npm ci` in {DEPLOY} (make hub does)", file=sys.stderr)
         return 1
