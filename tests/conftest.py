@@ -25,16 +25,20 @@ from tests.postgres import Cluster, PostgresMissingError, running_cluster
 
 SLOW_MODULES = {"test_book.py", "test_derivations.py", "test_sandbox.py"}
 BATCH_GROUP = "batch"  # the xdist group of the modules that read the fixture batch
-# the longest modules (and the batch's group), longest first, as --durations measures them
+# the longest modules (and the batch's group), longest first, as --durations measured them on
+# a fresh clone (2026-12-20: the batch's group, e2e, report and PostgreSQL, about 250 s; the
+# exchange 131 s; the adversarial batch 130 s; the parallel module 117 s; the book 147 s, 90 s
+# since its browser caches the assets)
 LONGEST_FIRST = (
-    "test_bench_smoke.py",
-    "test_grading_adversarial.py",
     BATCH_GROUP,
-    "test_grading_parallel.py",
-    "test_grading_load.py",
     "test_grading_exchange.py",
+    "test_grading_adversarial.py",
+    "test_grading_parallel.py",
     "test_book.py",
+    "test_derivations.py",
+    "test_grading_load.py",
     "test_sandbox.py",
+    "test_bench_smoke.py",
 )
 
 
