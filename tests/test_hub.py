@@ -91,6 +91,12 @@ print(json.dumps(found))
 # In the page: the status of a GET with the session's cookies, after the redirects (through
 # the hub's OAuth, which refuses an account without access).
 STATUS_OF = """async (url) => (await fetch(url)).status"""
+# a POST as the formgrader's own page sends it (the XSRF token of its cookie): [status, text]
+POST_JS = """async (url) => {
+  const token = decodeURIComponent((document.cookie.match(/(?:^|; )_xsrf=([^;]*)/) || [])[1] || "");
+  const answer = await fetch(url, {method: "POST", headers: {"X-XSRFToken": token}});
+  return [answer.status, await answer.text()];
+}"""
 
 
 class Account:
@@ -427,6 +433,15 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
             graded = hub.course / "grader" / "autograded" / BO / ASSIGNMENT
             assert (graded / ".grading-run.json").is_file()  # make autograde's grade stays
 
+            # the feedback buttons (an assignment's and a student's): refused, nothing written
+            for route in ("generate_feedback", "release_feedback", f"{BO}/generate_feedback"):
+                url = f"{hub.url}{FORMGRADER}/api/assignment/{ASSIGNMENT}/{route}"
+                status, text = teacher.evaluate(POST_JS, url)
+                assert status == 200, (route, status, text[:300])
+                answer = json.loads(text)
+                assert answer["success"] is False, (route, answer)
+                assert f"make feedback ASSIGNMENT={ASSIGNMENT}" in answer["log"], answer
+            assert not list((hub.course / "grader" / "feedback").glob(f"*/{ASSIGNMENT}/*.html"))
             out["feedback"] = hub.instructor_runs("feedback")
             out["return"] = hub.instructor_runs("return-feedback")
             out["grades"] = hub.instructor_runs("grades")
