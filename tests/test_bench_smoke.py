@@ -45,6 +45,14 @@ def rows(text: str) -> dict[str, list[list[str]]]:
     return table
 
 
+def section(text: str, title: str) -> str:
+    """The part of the report from the paragraph starting with ``**title**`` to the next bold
+    title (another section's table may have rows with the same first cell)."""
+    part = text[text.index(f"**{title}**") :]
+    following = part.find("\n**", 1)
+    return part if following < 0 else part[:following]
+
+
 def is_number(cell: str) -> bool:
     return NUMBER.fullmatch(cell) is not None and float(cell) >= 0
 
@@ -149,7 +157,7 @@ def test_class_report_row_for_the_generated_class(smoke) -> None:
         "**Class report** (`course.py report` on a generated gradebook of 20 students"
         in (smoke["text"])
     )
-    (row,) = rows(smoke["text"])["20"]
+    (row,) = rows(section(smoke["text"], "Class report"))["20"]
     assert all(is_number(c) for c in row[1:4]), row
     assert float(row[1]) > 0 and float(row[2]) > 0, row
 
