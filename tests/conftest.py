@@ -26,15 +26,18 @@ from tests.postgres import Cluster, PostgresMissingError, running_cluster
 SLOW_MODULES = {"test_book.py", "test_derivations.py", "test_sandbox.py"}
 BATCH_GROUP = "batch"  # the xdist group of the modules that read the fixture batch
 # the longest modules (and the batch's group), longest first, as --durations measured them on
-# a fresh clone (2026-12-20: the batch's group, e2e, report and PostgreSQL, about 250 s; the
-# exchange 131 s; the adversarial batch 130 s; the parallel module 117 s; the book 147 s, 90 s
-# since its browser caches the assets)
+# a fresh clone (2026-12-20, 894 tests: the batch's group, e2e, report and PostgreSQL, about
+# 300 s; the adversarial batch 150 s; the hub in a browser 135 s; the book in Chromium 125 s;
+# its interactive figures 125 s; the exchange 90 s; the parallel module 100 s). A module left
+# out runs after these, so a new one of a minute or more belongs here.
 LONGEST_FIRST = (
     BATCH_GROUP,
-    "test_grading_exchange.py",
     "test_grading_adversarial.py",
-    "test_grading_parallel.py",
+    "test_hub.py",
     "test_book.py",
+    "test_book_figures.py",
+    "test_grading_parallel.py",
+    "test_grading_exchange.py",
     "test_derivations.py",
     "test_grading_load.py",
     "test_sandbox.py",
