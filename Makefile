@@ -15,7 +15,7 @@ JB_FLAGS   := -W -n --keep-going
 # conftest.py sorts them (the longest first), not by their number of tests.
 PYTEST_FLAGS ?= -n 2 --dist loadgroup --no-loadscope-reorder
 
-.PHONY: help venv debs book book-clean test check lint release publish collect autograde feedback return-feedback grades report bench clean
+.PHONY: help venv debs book book-clean test check lint release publish collect autograde feedback return-feedback grades report bench clean hub hub-stop
 
 help:
 	@echo "make book       build the HTML book into _build/html"
@@ -30,6 +30,8 @@ help:
 	@echo "make grades     grader/grades.csv and grader/grades-by-question.csv, then make report"
 	@echo "make report     class report per assignment: grader/reports/class-<assignment>.html, .json"
 	@echo "make bench      benchmarks; table in bench/RESULTS.md"
+	@echo "make hub        as root: the course's JupyterHub (deploy/) on HUB_IP:HUB_PORT"
+	@echo "make hub-stop   stop the hub and everything it started"
 
 # The virtual environment, (re)built whenever requirements.txt changes.
 $(STAMP): requirements.txt pyproject.toml
@@ -124,7 +126,6 @@ clean: book-clean
 # configurable-http-proxy, comes pinned from deploy/package-lock.json by npm ci.
 HUB_IP   ?= 127.0.0.1
 HUB_PORT ?= 8000
-.PHONY: hub hub-stop
 
 deploy/node_modules/.package-lock.json: deploy/package-lock.json
 	cd deploy && npm ci --no-audit --no-fund
