@@ -218,13 +218,10 @@ def test_figures_in_headless_chromium(server: str) -> None:
                 args=CHROMIUM_ARGS,
                 viewport=DESKTOP,
             )
+            # every request is recorded; one outside the book fails at the proxy of
+            # CHROMIUM_ARGS (no request routing, which would switch the browser's cache off and
+            # load plotly.js and MathJax again for every page)
             context.on("request", lambda r: requests.append(r.url))
-            context.route(
-                "**/*",
-                lambda route: (
-                    route.continue_() if route.request.url.startswith(server) else route.abort()
-                ),
-            )
             page = context.new_page()
             console: list[str] = []
             page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
