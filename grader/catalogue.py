@@ -135,10 +135,7 @@ class WrongAnswer:
 
 
 def _wrong_answer(entry: dict, tests: list[GradedTest], where: str) -> WrongAnswer:
-    missing = [key for key in WRONG_REQUIRED if key not in entry]
-    unknown = sorted(set(entry) - WRONG_KNOWN)
-    if missing or unknown:
-        raise CatalogueError(f"{where}: missing {missing or 'nothing'}, unknown keys {unknown}")
+    _check_keys(entry, WRONG_REQUIRED, WRONG_KNOWN, where)
     if not all(isinstance(entry[key], str) and entry[key] for key in WRONG_REQUIRED):
         raise CatalogueError(f"{where}: function, value, name and message are texts")
     ids = {t.grade_id for t in tests if t.function == entry["function"] and t.kind == VALUES}
@@ -168,11 +165,16 @@ def term_seed() -> int:
     return int(raw)
 
 
-def _test(entry: dict, books: dict, where: str) -> GradedTest:
-    missing = [key for key in REQUIRED if key not in entry]
-    unknown = sorted(set(entry) - KNOWN)
+def _check_keys(entry: dict, required: Sequence[str], known: set[str], where: str) -> None:
+    """CatalogueError naming the required keys an entry lacks and the keys it has unknown."""
+    missing = [key for key in required if key not in entry]
+    unknown = sorted(set(entry) - known)
     if missing or unknown:
         raise CatalogueError(f"{where}: missing {missing or 'nothing'}, unknown keys {unknown}")
+
+
+def _test(entry: dict, books: dict, where: str) -> GradedTest:
+    _check_keys(entry, REQUIRED, KNOWN, where)
     kind = entry.get("kind", VALUES)
     if kind not in (VALUES, VERDICTS):
         raise CatalogueError(f"{where}: kind must be {VALUES!r} or {VERDICTS!r}, not {kind!r}")
@@ -537,16 +539,16 @@ def _is_wrong_answer(
     for i, (value, problem) in enumerate(results):
         if problem is not None or np.shape(value) != expected[i].shape:
             return False
-        error = float(np.max(np.abs(value - expected[i])))
-        if either is not None and either[i]:
-            error = min(error, float(np.max(np.abs(value + expected[i]))))
-        if alternatives is not None and alternatives[i] is not None:
-            error = min(error, float(np.max(np.abs(value - alternatives[i]))))
-        if error <= test.atol + test.rtol * float(np.max(np.abs(expected[i]))):
+        error, allowed = grading.error_and_allowed(
+            value, expected[i], test.atol, test.rtol,
+            either_sign=either is not None and bool(either[i]),
+            alternative=None if alternatives is None else alternatives[i],
+        )  # fmt: skip
+        if error <= allowed:
             continue
         failing += 1
-        allowed = atol + rtol * float(np.max(np.abs(wrong[i])))
-        if not np.all(np.isfinite(wrong[i])) or float(np.max(np.abs(value - wrong[i]))) > allowed:
+        off, allowed = grading.error_and_allowed(value, wrong[i], atol, rtol)
+        if not np.all(np.isfinite(wrong[i])) or off > allowed:
             return False
     return failing > 0
 

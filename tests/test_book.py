@@ -14,6 +14,7 @@ formula wider than the text column at a desktop width, and no text wider than a 
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import os
 import re
@@ -506,18 +507,14 @@ class QuietNetwork:
         return False
 
 
-def test_book_in_headless_chromium(server: str) -> None:
-    assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
-    pages = built_pages()
-    opened = {path.relative_to(HTML).with_suffix("").as_posix() for path in pages}
-    unbuilt = [docname for docname in TOC.docnames if docname not in opened]
-    assert not unbuilt, f"pages of _toc.yml missing from the build: {unbuilt}"
-    solution = [squash(line) for line in solution_lines()]
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+@contextlib.contextmanager
+def offline_browser(prefix: str):
+    """Debian's Chromium, headless, on a fresh profile at the desktop size, and the list of
+    every URL it requests: nothing leaves the local server (a request to another host fails at
+    the proxy of CHROMIUM_ARGS, and is still in the list). No request routing, which would
+    switch the browser's cache off and load MathJax and plotly.js again for every page."""
     requests: list[str] = []
-    failures: list[str] = []
-    problems: list[str] = []
-    profile = tempfile.mkdtemp(prefix="book-chromium-")
+    profile = tempfile.mkdtemp(prefix=prefix)
     try:
         with sync_playwright() as p:
             context = p.chromium.launch_persistent_context(
@@ -528,63 +525,75 @@ def test_book_in_headless_chromium(server: str) -> None:
                 viewport=DESKTOP,
             )
             context.on("request", lambda r: requests.append(r.url))
-            network = QuietNetwork(context)
-            # nothing may leave the local server: such requests are recorded (above) and fail
-            # at the proxy of CHROMIUM_ARGS
-            context.on(
-                "response",
-                lambda r: failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
-            )
-            page = context.new_page()
-            console: list[str] = []
-            page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
-            for path in pages:
-                rel = path.relative_to(HTML).as_posix()
-                console.clear()
-                page.goto(server + rel, wait_until="load")
-                if not network.wait(page):
-                    problems.append(f"{rel}: requests still open: {network.open()}")
-                if rel == "index.html":  # a redirect to the root page
-                    page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
-                    continue
-                math = page.evaluate(MATH_CHECK_JS)
-                has_math = math["math"] > 0
-                if has_math and not str(math["version"]).startswith("3."):
-                    problems.append(f"{rel}: MathJax version {math['version']}")
-                if has_math and (math["containers"] == 0 or math["untypeset"]):
-                    problems.append(f"{rel}: {math['untypeset']} of {math['math']} not typeset")
-                if math["merrors"]:
-                    problems.append(f"{rel}: {math['merrors']} MathJax errors")
-                text = page.inner_text("body")
-                if "Math input error" in text:
-                    problems.append(f"{rel}: 'Math input error'")
-                for image in page.evaluate(IMAGES_JS):
-                    if not image["ok"]:
-                        problems.append(f"{rel}: image not loaded {image['src']}")
-                problems.extend(f"{rel}: console error {c}" for c in console)
-                html_now = page.content()
-                for marker in FORBIDDEN_MARKERS:
-                    if marker in html_now:
-                        problems.append(f"{rel}: contains {marker!r}")
-                flat = squash(text)
-                problems.extend(f"{rel}: solution line {s!r}" for s in solution if s in flat)
-                hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
-                problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, server))
-                for wide in page.evaluate(WIDE_DISPLAYS_JS):
-                    problems.append(
-                        f"{rel}: display {wide['width']}px wide in a {wide['box']}px column "
-                        f"at {DESKTOP['width']}px: {wide['tex']}"
-                    )
-                page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + ".png")))
-                page.set_viewport_size(PHONE)
-                problems.extend(
-                    f"{rel}: at {PHONE['width']}px, {p}" for p in page.evaluate(NARROW_JS)
-                )
-                page.set_viewport_size(DESKTOP)
+            yield context, requests
             context.close()
     finally:
         shutil.rmtree(profile, ignore_errors=True)
+
+
+def test_book_in_headless_chromium(server: str) -> None:
+    assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
+    pages = built_pages()
+    opened = {path.relative_to(HTML).with_suffix("").as_posix() for path in pages}
+    unbuilt = [docname for docname in TOC.docnames if docname not in opened]
+    assert not unbuilt, f"pages of _toc.yml missing from the build: {unbuilt}"
+    solution = [squash(line) for line in solution_lines()]
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    failures: list[str] = []
+    problems: list[str] = []
+    with offline_browser("book-chromium-") as (context, requests):
+        network = QuietNetwork(context)
+        # nothing may leave the local server: such requests are recorded (offline_browser) and fail
+        # at the proxy of CHROMIUM_ARGS
+        context.on(
+            "response",
+            lambda r: failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
+        )
+        page = context.new_page()
+        console: list[str] = []
+        page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
+        for path in pages:
+            rel = path.relative_to(HTML).as_posix()
+            console.clear()
+            page.goto(server + rel, wait_until="load")
+            if not network.wait(page):
+                problems.append(f"{rel}: requests still open: {network.open()}")
+            if rel == "index.html":  # a redirect to the root page
+                page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
+                continue
+            math = page.evaluate(MATH_CHECK_JS)
+            has_math = math["math"] > 0
+            if has_math and not str(math["version"]).startswith("3."):
+                problems.append(f"{rel}: MathJax version {math['version']}")
+            if has_math and (math["containers"] == 0 or math["untypeset"]):
+                problems.append(f"{rel}: {math['untypeset']} of {math['math']} not typeset")
+            if math["merrors"]:
+                problems.append(f"{rel}: {math['merrors']} MathJax errors")
+            text = page.inner_text("body")
+            if "Math input error" in text:
+                problems.append(f"{rel}: 'Math input error'")
+            for image in page.evaluate(IMAGES_JS):
+                if not image["ok"]:
+                    problems.append(f"{rel}: image not loaded {image['src']}")
+            problems.extend(f"{rel}: console error {c}" for c in console)
+            html_now = page.content()
+            for marker in FORBIDDEN_MARKERS:
+                if marker in html_now:
+                    problems.append(f"{rel}: contains {marker!r}")
+            flat = squash(text)
+            problems.extend(f"{rel}: solution line {s!r}" for s in solution if s in flat)
+            hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
+            problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, server))
+            for wide in page.evaluate(WIDE_DISPLAYS_JS):
+                problems.append(
+                    f"{rel}: display {wide['width']}px wide in a {wide['box']}px column "
+                    f"at {DESKTOP['width']}px: {wide['tex']}"
+                )
+            page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + ".png")))
+            page.set_viewport_size(PHONE)
+            problems.extend(f"{rel}: at {PHONE['width']}px, {p}" for p in page.evaluate(NARROW_JS))
+            page.set_viewport_size(DESKTOP)
     outside = [
         url
         for url in requests

@@ -14,20 +14,17 @@ from __future__ import annotations
 
 import gzip
 import io
-import shutil
-import tempfile
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
 import matplotlib.image
 import numpy as np
 import pytest
-from playwright.sync_api import sync_playwright
 
 from solutions.calculus import compose_covariance_se3
 from solutions.se3 import exp_se3, log_se3
 from solutions.so3 import exp_so3, log_so3
-from tests.test_book import CHROMIUM, CHROMIUM_ARGS, DESKTOP, HTML, ROOT, require_build, server
+from tests.test_book import CHROMIUM, HTML, ROOT, offline_browser, require_build, server
 
 pytestmark = pytest.mark.slow
 
@@ -207,36 +204,19 @@ def test_figures_in_headless_chromium(server: str) -> None:
     require_build()
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     problems: list[str] = []
-    requests: list[str] = []
-    profile = tempfile.mkdtemp(prefix="figures-chromium-")
-    try:
-        with sync_playwright() as p:
-            context = p.chromium.launch_persistent_context(
-                profile,
-                executable_path=str(CHROMIUM),
-                headless=True,
-                args=CHROMIUM_ARGS,
-                viewport=DESKTOP,
-            )
-            # every request is recorded; one outside the book fails at the proxy of
-            # CHROMIUM_ARGS (no request routing, which would switch the browser's cache off and
-            # load plotly.js and MathJax again for every page)
-            context.on("request", lambda r: requests.append(r.url))
-            page = context.new_page()
-            console: list[str] = []
-            page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
-            for rel, names in FIGURES.items():
-                console.clear()
-                first = len(requests)
-                page.goto(server + rel, wait_until="load")
-                for name in names:
-                    problems.extend(check_figure(page, rel, name))
-                problems.extend(f"{rel}: console error {c}" for c in console)
-                problems.extend(page_weight(rel, requests[first:], server))
-            context.close()
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
+    with offline_browser("figures-chromium-") as (context, requests):
+        page = context.new_page()
+        console: list[str] = []
+        page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
+        for rel, names in FIGURES.items():
+            console.clear()
+            first = len(requests)
+            page.goto(server + rel, wait_until="load")
+            for name in names:
+                problems.extend(check_figure(page, rel, name))
+            problems.extend(f"{rel}: console error {c}" for c in console)
+            problems.extend(page_weight(rel, requests[first:], server))
     outside = sorted({u for u in requests if not u.startswith(server)} - {"about:blank"})
     problems.extend(f"request outside the book: {u}" for u in outside if not u.startswith("data:"))
     assert not problems, "\n".join(problems[:40])

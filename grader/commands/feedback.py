@@ -5,8 +5,7 @@ MathJax copied beside it."""
 
 from __future__ import annotations
 
-from grader.commands import last_error
-from grader.commands.grades import apply_deadlines
+from grader.commands import apply_deadlines, last_error
 from grader.course import Course
 from grader.feedback import copy_mathjax
 from grader.ledger import Ledger

@@ -19,7 +19,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from grader.commands import report
+from grader.commands import apply_deadlines, report
 from grader.course import Course
 from grader.ledger import Ledger
 from grader.verdicts import Status
@@ -103,33 +103,6 @@ def question_rows(ledgers: dict[str, Ledger]) -> list[list[str]]:
                     ]
                 )
     return rows
-
-
-def apply_deadlines(gb, ledger: Ledger) -> int:
-    """The assignment's due date, and each graded submission's extension, time and penalty,
-    into the gradebook; a warning or an error per student printed (1 if there is an error)."""
-    import sys
-
-    from grader import deadlines
-
-    lates = {s: e.late for s, e in ledger.entries.items() if e.graded and e.late is not None}
-    due = ledger.deadlines.due.get(ledger.assignment)
-    if due is None:
-        return 0  # no due date in grader/deadlines.toml: the gradebook is left as it is
-    deadlines.to_gradebook(gb, ledger.assignment, due, lates)
-    status = 0
-    for student, late in sorted(lates.items()):
-        if late.error:
-            print(
-                f"error: {ledger.assignment}: {late.error}; no late penalty applied",
-                file=sys.stderr,
-            )
-            status = 1
-        elif late.warning:
-            print(f"warning: {ledger.assignment}: {late.warning}", file=sys.stderr)
-        if late.penalty:
-            print(f"{student}: {ledger.assignment}: {late.words()}, {late.penalty:g} point(s) off")
-    return status
 
 
 def export_lms(course: Course, gb, ledgers: dict[str, Ledger], assignment: str | None) -> int:

@@ -462,6 +462,21 @@ def outcome(name: str, regime: str, total: int, **fields) -> dict:
     return base
 
 
+def error_and_allowed(
+    value, expected, atol: float, rtol: float, *, either_sign: bool = False, alternative=None
+) -> tuple[float, float]:
+    """The error of one value and what is allowed: max |value - expected| (the smaller with
+    -expected when either_sign, with the alternative when there is one) and
+    atol + rtol * max |expected|. The value passes when error <= allowed."""
+    value, expected = np.asarray(value, dtype=float), np.asarray(expected, dtype=float)
+    error = float(np.max(np.abs(value - expected)))
+    if either_sign:
+        error = min(error, float(np.max(np.abs(value + expected))))
+    if alternative is not None:
+        error = min(error, float(np.max(np.abs(value - np.asarray(alternative, dtype=float)))))
+    return error, atol + rtol * float(np.max(np.abs(expected)))
+
+
 def compare(
     name, regime, inputs, results, expected, *, atol, rtol=0.0, either_sign=None, hint="",
     advice="write it yourself with NumPy", alternatives=None, arguments=None,
@@ -505,12 +520,11 @@ def compare(
             public = f"the function {_said(found, public=True)}"
             failures.append((np.inf, what, public, i, None, failure_of(found)))
             continue
-        error = float(np.max(np.abs(value - expected[i])))
-        if either_sign is not None and either_sign[i]:
-            error = min(error, float(np.max(np.abs(value + expected[i]))))
-        if alternatives is not None and alternatives[i] is not None:
-            error = min(error, float(np.max(np.abs(value - np.asarray(alternatives[i])))))
-        allowed = atol + rtol * float(np.max(np.abs(expected[i])))
+        error, allowed = error_and_allowed(
+            value, expected[i], atol, rtol,
+            either_sign=either_sign is not None and bool(either_sign[i]),
+            alternative=None if alternatives is None else alternatives[i],
+        )  # fmt: skip
         if error > allowed:
             badness = error / allowed if allowed > 0 else np.inf
             what = f"the result is off by {error:.2g} (allowed {allowed:.1g})"
