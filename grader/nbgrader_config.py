@@ -32,6 +32,7 @@ import os
 from pathlib import Path
 
 from nbconvert.preprocessors import ClearMetadataPreprocessor, CSSHTMLHeaderPreprocessor
+from nbgrader.converters import GenerateAssignment
 from nbgrader.preprocessors import (
     AssignLatePenalties,
     CheckCellMetadata,
@@ -51,6 +52,7 @@ GRADER = Path(__file__).resolve().parent
 ROOT = GRADER.parent
 
 from grader.preprocessors import (  # noqa: E402 (after get_config, as traitlets loads this file)
+    CheckCellMetadataOnce,
     ClearHiddenTestsOfTestCells,
     CompareResults,
     FeedbackOutputs,
@@ -145,7 +147,7 @@ c.Autograde.sanitize_preprocessors = [
     OverwriteKernelspec,
     RestoreCells,
     OverwriteCells,
-    CheckCellMetadata,
+    CheckCellMetadataOnce,
 ]
 c.Autograde.autograde_preprocessors = [
     ProvideInputs,
@@ -156,7 +158,12 @@ c.Autograde.autograde_preprocessors = [
     LimitOutput,
     SaveAutoGrades,
     AssignLatePenalties,
-    CheckCellMetadata,
+    CheckCellMetadataOnce,
+]
+# nbgrader's own release steps, its metadata check among them with the schema checked once
+c.GenerateAssignment.preprocessors = [
+    CheckCellMetadataOnce if step is CheckCellMetadata else step
+    for step in GenerateAssignment.class_traits()["preprocessors"].default()
 ]
 c.RestoreCells.release_directory = str(ROOT / "grader" / "release")
 # The catalogues are read from the assignment folders; what grading found (verdicts, faults) is

@@ -18,22 +18,36 @@ Against broken and hostile submissions, and to judge outside the student's kerne
   notebook's grading record (``grader/records.py``): the verdicts (their one copy) and faults;
 - ``FeedbackOutputs``: the feedback keeps only what the grader recorded;
 - ``ClearHiddenTestsOfTestCells``: nbgrader's ``ClearHiddenTests`` on test cells only;
-- ``FeedbackSummary``: the summary at the top of the feedback (``grader/feedback.py``).
+- ``FeedbackSummary``: the summary at the top of the feedback (``grader/feedback.py``);
+- ``CheckCellMetadataOnce``: nbgrader's ``CheckCellMetadata``, with nbgrader's metadata schema
+  checked once per process instead of once per cell.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import functools
 import json
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 
+import jsonschema
 import nbformat
+from jsonschema.protocols import Validator
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat import NotebookNode
 from nbformat.v4 import new_output
-from nbgrader.preprocessors import ClearHiddenTests, Execute, NbGraderPreprocessor
+from nbgrader.nbgraderformat import common as nbgrader_format
+from nbgrader.preprocessors import (
+    CheckCellMetadata,
+    ClearHiddenTests,
+    Execute,
+    NbGraderPreprocessor,
+)
 from nbgrader.utils import is_grade
 from traitlets import Dict, Integer, Unicode
 
@@ -501,3 +515,48 @@ class FeedbackSummary(NbGraderPreprocessor):
         student = resources.get("nbgrader", {}).get("student", "")
         resources["course_summary"]["late"] = self.lateness.get(student, "")
         return nb, resources
+
+
+# -- nbgrader's metadata check, its schema checked once ------------------------------------
+
+
+@functools.cache
+def _schema_validator(schema_json: str) -> Validator:
+    """A validator of the schema ``schema_json``, the schema checked against its meta-schema
+    once (as ``jsonschema.validate`` does on every call)."""
+    schema = json.loads(schema_json)
+    kind = jsonschema.validators.validator_for(schema)
+    kind.check_schema(schema)
+    return kind(schema)
+
+
+def _validate(instance: object, schema: dict) -> None:
+    """``jsonschema.validate(instance, schema)``: the same best-matching error raised."""
+    validator = _schema_validator(json.dumps(schema, sort_keys=True))
+    error = jsonschema.exceptions.best_match(validator.iter_errors(instance))
+    if error is not None:
+        raise error
+
+
+@contextlib.contextmanager
+def _schema_checked_once() -> Iterator[None]:
+    """nbgrader's metadata validator (``nbgraderformat.common``) calls ``jsonschema.validate``
+    once per cell, which checks nbgrader's schema against the JSON Schema meta-schema each
+    time: half a second per notebook of about 60 cells, paid twice per graded submission and
+    twice per released notebook. Within this block the validator finds ``_validate`` instead,
+    the same check with the schema checked once."""
+    saved = nbgrader_format.jsonschema
+    nbgrader_format.jsonschema = SimpleNamespace(validate=_validate)
+    try:
+        yield
+    finally:
+        nbgrader_format.jsonschema = saved
+
+
+class CheckCellMetadataOnce(CheckCellMetadata):
+    """nbgrader's ``CheckCellMetadata`` (every cell's nbgrader metadata against nbgrader's
+    schema, unique grade ids), with the schema itself checked once per process."""
+
+    def preprocess(self, nb: NotebookNode, resources: dict) -> tuple[NotebookNode, dict]:
+        with _schema_checked_once():
+            return super().preprocess(nb, resources)

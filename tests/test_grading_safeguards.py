@@ -236,3 +236,37 @@ def test_a_verdict_is_recorded_once_and_the_feedback_shows_its_message(tmp_path,
         assert [o.text for o in nb.cells[0].outputs] == [shown[0].text]
     else:
         assert [o.evalue for o in nb.cells[0].outputs] == [found.public_message]
+
+
+# nbgrader's metadata check with its schema checked once (CheckCellMetadataOnce): the same
+# verdict as nbgrader's CheckCellMetadata on good metadata and on each kind of bad metadata
+BAD_METADATA = {
+    "points not a number": lambda nb: nb.cells[2].metadata.nbgrader.update(points="two"),
+    "grade not a boolean": lambda nb: nb.cells[1].metadata.nbgrader.update(grade="yes"),
+    "grade cell without points": lambda nb: nb.cells[2].metadata.nbgrader.pop("points"),
+    "repeated grade id": lambda nb: nb.cells[1].metadata.nbgrader.update(grade_id="test_x"),
+    "old schema": lambda nb: nb.cells[0].metadata.nbgrader.update(schema_version=2),
+}
+
+
+def test_metadata_check_with_the_schema_checked_once_agrees_with_nbgraders(released) -> None:
+    from nbgrader.nbgraderformat import ValidationError
+    from nbgrader.nbgraderformat.common import SchemaMismatchError
+    from nbgrader.preprocessors import CheckCellMetadata
+
+    for check in (CheckCellMetadata(), preprocessors.CheckCellMetadataOnce()):
+        nb, _ = check.preprocess(copy.deepcopy(released), {})
+        assert nb == released
+    for name, spoil in BAD_METADATA.items():
+        outcomes = []
+        for check in (CheckCellMetadata(), preprocessors.CheckCellMetadataOnce()):
+            nb = copy.deepcopy(released)
+            spoil(nb)
+            with pytest.raises((ValidationError, SchemaMismatchError)) as raised:
+                check.preprocess(nb, {})
+            outcomes.append((type(raised.value), str(raised.value)))
+        assert outcomes[0] == outcomes[1], name
+    # the validator is nbgrader's again after the check
+    from nbgrader.nbgraderformat import common
+
+    assert common.jsonschema.validate is __import__("jsonschema").validate
