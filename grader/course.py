@@ -84,6 +84,10 @@ COMMANDS = {
     "collect": "collect",
     "return-feedback": "return_feedback",
 }
+# Commands that read the gradebook and the course folders and run none of nbgrader's apps: in
+# a process of their own they import nbgrader's modules without its package __init__
+# (nbgrader_without_server_extensions). autograde does too, once its first worker has started.
+GRADEBOOK_READERS = ("grades", "report")
 
 
 def load_config() -> Config:
@@ -282,6 +286,8 @@ def main(argv: list[str] | None = None, *, own_process: bool = False) -> int:
     if args.jobs is not None and args.jobs < 1:
         parser.error("--jobs takes a number of at least 1")
     put_own_scripts_on_path()
+    if own_process and args.command in GRADEBOOK_READERS:
+        nbgrader_without_server_extensions()
     command = importlib.import_module(f"grader.commands.{COMMANDS[args.command]}")
     if args.command == "autograde":
         command.prepare()  # the first worker starts while this process reads the course
