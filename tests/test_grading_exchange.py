@@ -2,11 +2,14 @@
 instructor releases and publishes, two students created for the test fetch, work and submit
 as themselves with nbgrader's own commands, the instructor collects (beside a submission copied
 into grader/submitted/ by hand), autogrades in the sandbox, writes and returns the feedback,
-and each student fetches its own. The accounts are removed at the end, also on failure."""
+and each student fetches its own. The accounts are removed at the end, also on failure.
+
+Each student's commands run in children of one Python of its own, started at the beginning
+(``SHELL``: nbgrader imported once, each step forked from it), rather than in a new interpreter
+per command: nbgrader's own command line all the same, a second or two less per step."""
 
 from __future__ import annotations
 
-import csv
 import html
 import json
 import os
@@ -16,11 +19,13 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 import nbformat
 import pytest
+from nbgrader.api import Gradebook
 
 from grader.course import load_config
 from tests.assignments import NOTEBOOKS, mistakes
@@ -43,6 +48,56 @@ BUG = "hat_transposed"  # bo's mistake (notebooks/so3-exp-log/mistakes.toml)
 # the graded cells the mistake must lose (mistakes.toml: worked out from the bug)
 EXPECTED_LOSSES = {m.name: sorted(m.loses) for m in mistakes(NOTEBOOKS / ASSIGNMENT)}
 
+# What a student's Python runs first: the name rfc3987_syntax taken, as grader/__init__.py takes
+# it for the instructor's commands, so that jsonschema (imported by nbformat) does not compile
+# the grammars of that package at import (seconds per process, for string formats no schema of
+# nbformat or nbgrader uses).
+NO_GRAMMARS = "import sys; sys.modules.setdefault('rfc3987_syntax', None)"
+# The student's Python, started once: it imports nbgrader, then runs each step asked on stdin
+# (one JSON line: {"nbgrader": ARGS}, nbgrader's own command line, what `nbgrader ARGS` runs; or
+# {"python": CODE, "argv": ..., "stdin": ...}) in a child process of its own, forked for that
+# step alone, and answers with one JSON line: the child's exit status, stdout and stderr.
+SHELL = f"""{NO_GRAMMARS}
+import io, json, os, tempfile, traceback
+import nbformat
+from nbgrader.apps.nbgraderapp import main
+
+
+def step(request):
+    if "nbgrader" in request:
+        sys.argv = ["nbgrader", *request["nbgrader"]]
+        main()
+    else:
+        sys.argv = ["-c", *request["argv"]]
+        sys.stdin = io.StringIO(request["stdin"])
+        exec(compile(request["python"], "<step>", "exec"), {{"__name__": "__main__"}})
+
+
+for line in sys.stdin:
+    request = json.loads(line)
+    out, err = tempfile.TemporaryFile(), tempfile.TemporaryFile()
+    pid = os.fork()
+    if pid == 0:
+        os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
+        os.dup2(out.fileno(), 1)
+        os.dup2(err.fileno(), 2)
+        code = 0
+        try:
+            step(request)
+        except SystemExit as stop:
+            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    status = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    out.seek(0)
+    err.seek(0)
+    found = {{"status": status, "stdout": out.read().decode(), "stderr": err.read().decode()}}
+    print(json.dumps(found), flush=True)
+"""
 # Run as a student: fill the answer cells of the fetched notebook with the answers on stdin.
 EDIT = """import json, sys
 import nbformat
@@ -68,6 +123,7 @@ for kind, path in json.load(sys.stdin):
         found[path] = type(error).__name__
 print(json.dumps(found))
 """
+STEP_SECONDS = 300  # at most, for one step of a student
 
 
 class Student:
@@ -84,9 +140,12 @@ class Student:
         entry = pwd.getpwnam(name)
         self.uid, self.gid = entry.pw_uid, entry.pw_gid
         self.home.chmod(0o700)
+        self.shell: subprocess.Popen | None = None
+        self.log = homes.parent / f"{name}-python.log"  # the student's Python's own stderr
 
-    def run(self, *args: str, stdin: str = "") -> subprocess.CompletedProcess:
-        """This Python with ``args``, as the student, in its home, with its own environment."""
+    def start(self) -> None:
+        """Start the student's Python (SHELL), as the student, in its home, with its own
+        environment; it imports nbgrader while the caller goes on."""
         env = {
             "HOME": str(self.home),
             "USER": self.name,
@@ -96,21 +155,47 @@ class Student:
             "PYTHONWARNINGS": "ignore",
         }
         stage = self.home.parent.parent / "stage" / self.name
-        command = as_user([str(PYTHON), *args], uid=self.uid, gid=self.gid, env=env, stage=stage)
-        result = subprocess.run(
-            command, cwd=self.home, input=stdin, capture_output=True, text=True, timeout=300
+        command = as_user(
+            [str(PYTHON), "-c", SHELL], uid=self.uid, gid=self.gid, env=env, stage=stage
         )
-        assert result.returncode == 0, f"{self.name}: {args}\n{result.stdout}\n{result.stderr}"
-        return result
+        with self.log.open("w") as log:
+            self.shell = subprocess.Popen(
+                command, cwd=self.home, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=log, text=True,
+            )  # fmt: skip
 
-    def nbgrader(self, *args: str) -> subprocess.CompletedProcess:
-        return self.run("-m", "nbgrader", *args)
+    def step(self, request: dict) -> dict:
+        """One step in a child of the student's Python: its status (asserted 0) and output."""
+        assert self.shell is not None and self.shell.stdin and self.shell.stdout
+        watchdog = threading.Timer(STEP_SECONDS, self.shell.kill)
+        watchdog.start()
+        try:
+            self.shell.stdin.write(json.dumps(request) + "\n")
+            self.shell.stdin.flush()
+            answer = self.shell.stdout.readline()
+        finally:
+            watchdog.cancel()
+        assert answer, f"{self.name}: its Python ended\n{self.log.read_text()}"
+        found = json.loads(answer)
+        assert found["status"] == 0, f"{self.name}: {request}\n{found}"
+        return found
+
+    def nbgrader(self, *args: str) -> dict:
+        """``nbgrader ARGS`` as the student."""
+        return self.step({"nbgrader": list(args)})
+
+    def python(self, code: str, *argv: str, stdin: str = "") -> dict:
+        """``python -c CODE ARGV`` as the student, ``stdin`` its input."""
+        return self.step({"python": code, "argv": list(argv), "stdin": stdin})
 
     def probe(self, checks: list[tuple[str, Path]]) -> dict[str, str]:
-        found = self.run("-c", PROBE, stdin=json.dumps([(k, str(p)) for k, p in checks]))
-        return json.loads(found.stdout)
+        found = self.python(PROBE, stdin=json.dumps([(k, str(p)) for k, p in checks]))
+        return json.loads(found["stdout"])
 
     def remove(self) -> None:
+        if self.shell is not None:  # idle between steps: ended at once (no teardown)
+            self.shell.kill()
+            self.shell.wait()
         subprocess.run(["userdel", self.name], capture_output=True, timeout=60)
 
 
@@ -124,6 +209,18 @@ def instructor(*args: str, cwd: Path, exchange: Path) -> subprocess.CompletedPro
     )  # fmt: skip
     assert result.returncode == 0, f"{args} failed:\n{result.stdout}\n{result.stderr}"
     return result
+
+
+def gradebook_scores(course: Path) -> tuple[dict[tuple[str, str], float], dict[str, float]]:
+    """The gradebook's scores by (student, grade id), and the max score by grade id."""
+    scores, max_scores = {}, {}
+    with Gradebook(f"sqlite:///{course / 'grader' / 'gradebook.db'}") as gradebook:
+        for submission in gradebook.assignment_submissions(ASSIGNMENT):
+            for notebook in submission.notebooks:
+                for grade in notebook.grades:
+                    scores[(submission.student_id, grade.name)] = grade.score
+                    max_scores[grade.name] = grade.max_score
+    return scores, max_scores
 
 
 @pytest.fixture(scope="module")
@@ -152,6 +249,9 @@ def flow() -> Iterator[dict]:
             for path in (config.parent, config):
                 os.chown(path, student.uid, student.gid)
 
+        for student in students:
+            student.start()  # its Python imports nbgrader while the instructor releases
+
         def run(*args: str) -> subprocess.CompletedProcess:
             return instructor(*args, cwd=course, exchange=exchange)
 
@@ -162,22 +262,20 @@ def flow() -> Iterator[dict]:
             student.nbgrader("fetch_assignment", ASSIGNMENT)
         fetched = {s.name: s.home / ASSIGNMENT / f"{NOTEBOOK}.ipynb" for s in students}
         student_answers = {ADA: answers, BO: {**answers, "hat_answer": HAT_TRANSPOSED}}
-        ada.run("-c", EDIT, str(fetched[ADA]), stdin=json.dumps(student_answers[ADA]))
+        ada.python(EDIT, str(fetched[ADA]), stdin=json.dumps(student_answers[ADA]))
         ada.nbgrader("submit", ASSIGNMENT)
         bo.nbgrader("submit", ASSIGNMENT)  # first the notebook as fetched, blank
         out["collect_first"] = run("collect", ASSIGNMENT)
-        bo.run("-c", EDIT, str(fetched[BO]), stdin=json.dumps(student_answers[BO]))
+        bo.python(EDIT, str(fetched[BO]), stdin=json.dumps(student_answers[BO]))
         bo.nbgrader("submit", ASSIGNMENT)  # then its work: collect takes the newer one
         out["collect"] = run("collect", ASSIGNMENT)
         submit_by_hand(course, ASSIGNMENT, NOTEBOOK, BY_HAND, answers)
-        out["autograde"] = run("autograde", ASSIGNMENT, "--jobs", "1")
+        out["autograde"] = run("autograde", ASSIGNMENT, "--jobs", "2")
         out["feedback"] = run("feedback", ASSIGNMENT)
         out["return"] = run("return-feedback", ASSIGNMENT)
-        out["grades"] = run("grades", ASSIGNMENT)
         for student in students:
             student.nbgrader("fetch_feedback", ASSIGNMENT)
-        with (course / "grader" / "grades-by-question.csv").open() as handle:
-            rows = list(csv.DictReader(handle))
+        scores, max_scores = gradebook_scores(course)
         yield {
             "base": base,
             "exchange": exchange,
@@ -185,8 +283,8 @@ def flow() -> Iterator[dict]:
             "students": {s.name: s for s in students},
             "fetched": fetched,
             "out": out,
-            "scores": {(r["student"], r["grade_id"]): r["score"] for r in rows},
-            "max_scores": {r["grade_id"]: float(r["max_score"]) for r in rows},
+            "scores": scores,
+            "max_scores": max_scores,
         }
     finally:
         for student in students:
