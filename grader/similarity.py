@@ -24,6 +24,7 @@ match and the matching character ranges of each side.
 
 from __future__ import annotations
 
+import hashlib
 import io
 from dataclasses import dataclass, field
 from itertools import combinations
@@ -106,14 +107,27 @@ def _document(answers: Answers, order: list[str]) -> tuple[str, list[tuple[str, 
     return SEPARATOR.join(parts), spans
 
 
+def stable_hash(kgram: str) -> int:
+    """A k-gram's 64-bit hash that is the same in every process (BLAKE2b of its UTF-8)."""
+    digest = hashlib.blake2b(kgram.encode("utf-8", "surrogatepass"), digest_size=8).digest()
+    return int.from_bytes(digest, "little", signed=True)
+
+
 def _fingerprint(text: str, window: int, boilerplate: np.ndarray | None = None):
     """copydetect's fingerprint of ``text`` without the ``boilerplate`` hashes.
+
+    copydetect hashes its k-grams with Python's ``hash``, which differs from one process to the
+    next (string hashing is salted, PYTHONHASHSEED): winnowing then keeps other k-grams, and the
+    same class got other scores and matches on each run. Its module finds ``stable_hash``
+    under that name instead, so a report is the same on every run.
 
     The boilerplate is removed here, not by copydetect: it drops boilerplate with
     ``np.intersect1d(..., assume_unique=True)`` over winnowed hashes that repeat when a
     cell repeats code, and then keeps some of them (copydetect 0.5.0)."""
-    from copydetect import CodeFingerprint
+    from copydetect import CodeFingerprint, utils
     from copydetect.utils import get_token_coverage
+
+    utils.hash = stable_hash  # hashed_kgrams calls hash(string[offset:offset + k])
 
     found = CodeFingerprint("answers.py", K, window, language="python", fp=io.StringIO(text))
     if boilerplate is not None and len(boilerplate):

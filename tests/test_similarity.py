@@ -162,3 +162,37 @@ def test_bad_threshold_is_refused() -> None:
     with pytest.raises(ValueError, match="threshold"):
         similar("so3-exp-log", [], {}, threshold=0)
     assert MIN_MATCHED > 0
+
+
+PAIRS_OF_ONE_CLASS = """
+import json, sys
+sys.path.insert(0, ".")
+from tests.test_similarity import FOLDERS, disguised, skeleton, solution_answers
+from grader.similarity import similar
+name = sys.argv[1]
+class_ = list(disguised(solution_answers(FOLDERS[name])).values())
+print(json.dumps([p.to_dict() for p in similar(name, class_, skeleton(name))]))
+"""
+
+
+def test_the_same_class_gets_the_same_pairs_in_every_process() -> None:
+    """Python salts its string hashes per process (PYTHONHASHSEED): the scores, matches and
+    marked ranges must not depend on it."""
+    import os
+    import subprocess
+    import sys
+
+    name = NAMES[0]
+    found = []
+    for seed in ("1", "2"):
+        result = subprocess.run(
+            [sys.executable, "-c", PAIRS_OF_ONE_CLASS, name],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=FOLDERS[name].parents[1],
+            env={**os.environ, "PYTHONHASHSEED": seed},
+        )
+        found.append(result.stdout)
+    assert found[0] and found[0] != "[]\n"
+    assert found[0] == found[1]
