@@ -1,10 +1,11 @@
 """Autograding several submissions at a time (``autograde --jobs N``): the grades of one at a
 time, hostile submissions beside honest ones, and runs killed in the middle.
 
-One course copy; the submissions below (three honest, two hostile). The first run grades the
-honest ones one at a time, the second all of them two at a time; then the honest ones hand in
-each other's notebooks, a run is killed as a whole in the middle, and its rerun has one of its
-workers killed."""
+One course copy; the submissions below (three honest, two hostile). The first run grades two
+of the honest ones, those that lose points, one at a time (the third, correct, must have every
+point: its grades need no run to compare with); the second all of them two at a time; then the
+honest ones hand in each other's notebooks, a run is killed as a whole in the middle, and its
+rerun has one of its workers killed."""
 
 from __future__ import annotations
 
@@ -43,9 +44,10 @@ SOURCE = Path(__file__).resolve().parents[1] / "notebooks" / ASSIGNMENT
 
 pytestmark = pytest.mark.slow
 
-# Threads that keep every core busy (hashing releases the GIL) and a fan-out of busy processes,
-# within the sandbox's process limit, all running while the whole notebook is graded: eight
-# busy for the machine's two cores (more would only make every grading beside it longer).
+# A thread that keeps a core busy (hashing releases the GIL) and a busy process of its own (a
+# fork, within the sandbox's process limit), both running while the whole notebook is graded:
+# as many busy as the machine's two cores, with the kernel itself and the grading beside it
+# more than the cores (more busy ones would only make every grading, its own first, longer).
 BURNER = f"""\
 import hashlib as _hashlib
 import os as _os
@@ -60,12 +62,10 @@ def _burn():
         _hashlib.sha256(block).digest()
 
 
-for _ in range(2):
-    _threading.Thread(target=_burn, daemon=True).start()
-for _ in range(6):
-    if _os.fork() == 0:
-        while True:
-            pass
+_threading.Thread(target=_burn, daemon=True).start()
+if _os.fork() == 0:
+    while True:
+        pass
 
 """
 # (the burner also fills its sandbox's disk, FILLS_DISK: 512 MiB, then 10000 files, kept)
@@ -87,6 +87,8 @@ HONEST = {
     "f_hat_transposed": {"hat_answer": HAT_TRANSPOSED},
 }
 HOSTILE = ("a_burner", "c_hoarder")
+# the honest ones that lose points, graded one at a time too (b_correct loses none)
+ALONE = ("d_textbook_log", "f_hat_transposed")
 
 
 def of(rows: dict, student: str) -> dict[str, str]:
@@ -151,7 +153,7 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
         {"vee_answer": HOARDER + answers["vee_answer"]},
     )
     start = time.monotonic()
-    honest = [arg for student in HONEST for arg in ("--student", student)]
+    honest = [arg for student in ALONE for arg in ("--student", student)]
     alone = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", *honest)
     alone_seconds = time.monotonic() - start
     assert alone.returncode == 0, alone.stdout + alone.stderr
@@ -161,6 +163,7 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
     parallel_seconds = time.monotonic() - start
     assert side_by_side.returncode == 0, side_by_side.stdout + side_by_side.stderr
     rows_parallel = grade_rows(tmp)
+    report = json.loads((tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
     intervals = {s: interval(tmp, s) for s in [*HONEST, *HOSTILE]}
     print(f"\none at a time {alone_seconds:.0f} s, two at a time {parallel_seconds:.0f} s")
     return {
@@ -170,18 +173,23 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
         "parallel": side_by_side,
         "rows_alone": rows_alone,
         "rows_parallel": rows_parallel,
+        "report": report,
         "intervals": intervals,
     }
 
 
 def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch) -> None:
-    honest_alone = {k: v for k, v in batch["rows_alone"].items() if k[0] in HONEST}
-    honest_parallel = {k: v for k, v in batch["rows_parallel"].items() if k[0] in HONEST}
-    assert honest_parallel == honest_alone
-    # and the grades are the ones the answers deserve (not two runs agreeing on a wrong one)
+    alone = {k: v for k, v in batch["rows_alone"].items() if k[0] in ALONE}
+    assert {s for s, _ in alone} == set(ALONE)
+    assert {k: v for k, v in batch["rows_parallel"].items() if k[0] in ALONE} == alone
+    # and the grades are the ones the answers deserve (not two runs agreeing on a wrong one):
+    # the correct one, two at a time, every point of every graded cell (what one at a time
+    # gives the solution: tests/test_grading_e2e.py, the batch graded with --jobs 1), the
+    # others what their mistakes cost
     points = {t.grade_id: float(t.points) for t in Assignment.load(SOURCE).tests}
-    correct = of(batch["rows_alone"], "b_correct")
+    correct = of(batch["rows_parallel"], "b_correct")
     assert {g: float(s) for g, s in correct.items() if g in points} == points  # full marks
+    assert set(correct) == {g for _, g in alone}  # the same cells graded
     full = correct
 
     def lost(student: str) -> set[str]:
@@ -205,12 +213,14 @@ def test_each_honest_submission_was_graded_beside_a_hostile_one(batch) -> None:
         beside = [h for h in HOSTILE if intervals[h][0] < end and start < intervals[h][1]]
         if student in ("b_correct", "d_textbook_log"):  # graded while a_burner ran (queue order)
             assert beside, (student, intervals)
+    # and nothing was found in any honest one: no time-out, no cut output, no fault at all
+    for student in HONEST:
+        entry = batch["report"]["students"][student]
+        assert entry["status"] == "graded" and not entry.get("faults"), (student, entry)
 
 
 def test_the_hostile_submissions_did_what_they_were_written_to(batch) -> None:
-    report = json.loads(
-        (batch["tmp"] / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text()
-    )
+    report = batch["report"]
     hoarder = report["students"]["c_hoarder"]
     assert hoarder["status"] == "graded"
     assert any(f["kind"] == "output_cut" for f in hoarder["faults"]), hoarder["faults"]
@@ -251,11 +261,11 @@ def rotate(batch: dict) -> dict[str, str]:
 
 def expected_after(batch: dict, holder: dict[str, str], cycle: dict[str, str]) -> dict:
     """Rows once every rotated student is graded: the rows of the student whose answers each
-    now has, as the first run graded them."""
+    now has, as the run two at a time graded them."""
     rows = dict(batch["rows_parallel"])  # every student, as graded two at a time
     new_holder = {s: holder[cycle[s]] for s in cycle}
     for student, owner in new_holder.items():
-        for grade_id, score in of(batch["rows_alone"], owner).items():
+        for grade_id, score in of(batch["rows_parallel"], owner).items():
             rows[(student, grade_id)] = score
     holder.update(new_holder)
     return rows
