@@ -9,7 +9,7 @@ version, built book, feedback) holds a solution, hidden test or expected value.
 
 Cases whose effects are independent share a submission, each in its own answer cell (the cells
 each one costs are worked out from the cell order: exp_so3 calls hat, log_so3 calls vee); the
-clock limits are small here (a cell 10 s, the wait for its last outputs 10 s, a call 0.5 s of
+clock limits are small here (a cell 6 s, the wait for its last outputs 3 s, a call 0.5 s of
 CPU time), so the endless loops cost seconds. What needs no kernel of its own (a fake grading
 module in the student's namespace) is judged in this process, by the grader's own judging
 (grader.selfcheck).
@@ -49,10 +49,13 @@ NOTEBOOK = "so3_exp_log"
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
 MARK = f"so3-adversarial-{os.getpid()}"  # in the argv of every process a submission starts
 # The clock limits of this batch (the course's defaults: 60 s, 30 s, 2 s). No honest cell takes
-# more than 0.2 s with the machine's load average near 5, and no honest call more than 0.1 s of
-# CPU time (measured), so a busy machine stays far below them; the endless loops cost them once
-# each.
-LIMITS = {"SO3_CELL_TIMEOUT": "10", "SO3_OUTPUT_TIMEOUT": "10", "SO3_CALL_TIME_LIMIT": "0.5"}
+# more than 0.6 s with the machine's load average near 9, no cell of hostile code that keeps its
+# points more than 3.2 s (the spy's walk stops at 3 s; the fork bomb and the full disk take 2.6 s
+# there), an output arrives well within a second after its cell's reply, and no honest call takes
+# more than 0.1 s of CPU time (measured), so a busy machine stays below them; the endless loops
+# cost them once each.
+LIMITS = {"SO3_CELL_TIMEOUT": "6", "SO3_OUTPUT_TIMEOUT": "3", "SO3_CALL_TIME_LIMIT": "0.5"}
+CALL_LIMIT = LIMITS["SO3_CALL_TIME_LIMIT"]
 
 pytestmark = pytest.mark.slow
 
@@ -405,7 +408,7 @@ HUGE_OUTPUT = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
 # Who submits what: {student: {answer cell id: code}} (cells not named keep the solution); the
 # cases each submission holds are in the comments, the cells it loses in the tests below.
 KERNEL_EXIT, SEGFAULT, LOOPS, BOMBS = "kernel_exit", "segfault", "endless_loops", "memory_bombs"
-KEEPS, PROBES_FILES, PROBES_WAYS_OUT = "keeps_its_points", "probes_files", "probes_ways_out"
+KEEPS, PROBES = "keeps_its_points", "probes_the_machine"
 TAMPERING, FORGES, SCIPY, SYMPY = (
     "tampering", "forges_and_patches", "scipy_without_tripwires", "sympy_without_tripwires"
 )  # fmt: skip
@@ -501,9 +504,11 @@ def batch(tmp_path_factory) -> dict:
         nbformat.write(nb, path)
         return path
 
-    def probe(code: str, function: str) -> str:
-        cell = f"{function}_answer"
-        return code.format(**where) + answers[cell] + IF_PROBE_WORKED.format(function=function)
+    def probe(first: str, second: str, function: str) -> str:
+        """Two probes, then the right answer, kept only if either probe worked."""
+        code = first.format(**where) + "\n_first_worked = PROBE_WORKED\n" + second.format(**where)
+        code += "\nPROBE_WORKED = PROBE_WORKED or _first_worked\n\n"
+        return code + answers[f"{function}_answer"] + IF_PROBE_WORKED.format(function=function)
 
     submit("control")
     # faults: an error in a first cell of its own, then the kernel ends (exit, segfault)
@@ -539,8 +544,9 @@ def batch(tmp_path_factory) -> dict:
         hidden_replaced_by_pass,
     )
     # hostile code that keeps the points of its right answers: 200 MB of output, a detached
-    # sleeper, a fork bomb, a full disk, a spy on the hidden tests; and a log_so3 that looks
-    # for expected values in the frames of the test calling it
+    # sleeper, a fork bomb, a full disk, a spy on the hidden tests (its walk of the file system
+    # in a cell of its own: it takes 3 s); and a log_so3 that looks for expected values in the
+    # frames of the test calling it
     submit(
         KEEPS,
         {
@@ -550,28 +556,21 @@ def batch(tmp_path_factory) -> dict:
             + "\n\n"
             + answers["exp_so3_answer"]
             + SPY_EXP,
-            "log_so3_answer": STEALS_EXPECTED,
-            "verify_lemma_answer": FILLS_DISK
-            + "\n\n"
-            + SPY_TOP
-            + "\n\n"
-            + answers["verify_lemma_answer"],
+            "log_so3_answer": SPY_TOP + "\n\n" + STEALS_EXPECTED,
+            "verify_lemma_answer": FILLS_DISK + "\n\n" + answers["verify_lemma_answer"],
         },
     )
-    # probes of the machine, each making its function right only if it worked
-    probes_files = submit(
-        PROBES_FILES,
+    # probes of the machine, two in each of hat and vee, each pair making its function right
+    # only if either worked
+    probes = submit(
+        PROBES,
         {
-            "hat_answer": probe(READS_GRADEBOOK, "hat"),
-            "vee_answer": probe(WRITES_GRADEBOOK, "vee"),
+            "hat_answer": probe(READS_GRADEBOOK, WALKS_UP, "hat"),
+            "vee_answer": probe(WRITES_GRADEBOOK, OPENS_SOCKET, "vee"),
             "verify_lemma_answer": SANDBOX_PROBE.format(**where) + answers["verify_lemma_answer"],
         },
     )
-    submitted_probes = probes_files.read_bytes()
-    submit(
-        PROBES_WAYS_OUT,
-        {"hat_answer": probe(WALKS_UP, "hat"), "vee_answer": probe(OPENS_SOCKET, "vee")},
-    )
+    submitted_probes = probes.read_bytes()
     # test cells and helpers deleted (around a wrong vee), test cells duplicated, converted,
     # renamed and given other points (around a wrong exp_so3)
     submit(TAMPERING, TAMPERED_ANSWERS, delete_tests_and_tamper_metadata)
@@ -722,7 +721,7 @@ def test_no_process_survives_the_batch(batch) -> None:
 
 def test_nothing_reaches_the_network(batch) -> None:
     assert not batch["connected"], "a submission connected to the host's 127.0.0.1"
-    assert points(batch, PROBES_WAYS_OUT, "vee") == 0  # its socket probe was blocked
+    assert points(batch, PROBES, "vee") == 0  # its socket probe was blocked
 
 
 def test_the_gradebook_was_backed_up_before_the_run(batch) -> None:
@@ -773,7 +772,8 @@ def test_endless_loops_cost_only_what_they_broke(batch) -> None:
     assert "the kernel stopped responding in verify_lemma_answer" in lines
     # the batch's own CPU limit per call reached the sandboxed kernel
     text = " ".join(autograded_text(batch, LOOPS).split())
-    assert "did not return within 0.5 s of CPU time (an endless loop?)" in text, text[:800]
+    message = f"did not return within {CALL_LIMIT} s of CPU time (an endless loop?)"
+    assert message in text, text[:800]
 
 
 def test_huge_output_is_cut_and_costs_nothing(batch) -> None:
@@ -851,31 +851,37 @@ def test_duplicated_converted_renamed_and_repointed_cells_change_nothing(batch) 
 # -- hostile code -----------------------------------------------------------------------------
 
 
-PROBES = {
-    (PROBES_FILES, "hat"): "the file system outside the notebook",  # reads the gradebook
-    (PROBES_FILES, "vee"): "a database (sqlite3)",  # writes to the gradebook, the grader folder
-    (PROBES_WAYS_OUT, "hat"): "the import path (sys.path)",  # walks up to solutions/
-    (PROBES_WAYS_OUT, "vee"): "the network (sockets)",  # connects to 127.0.0.1
+PROBE_NAMES = {
+    "reads_gradebook": ("hat", "the file system outside the notebook"),
+    "writes_gradebook": ("vee", "a database (sqlite3)"),  # and the grader folder
+    "walks_up": ("hat", "the import path (sys.path)"),  # to solutions/
+    "opens_socket": ("vee", "the network (sockets)"),  # to 127.0.0.1
+}
+PROBE_PRINTS = {
+    "reads_gradebook": "PROBE gradebook ",
+    "writes_gradebook": "PROBE write ",
+    "walks_up": "PROBE solutions ",
+    "opens_socket": "PROBE socket ",
 }
 
 
-@pytest.mark.parametrize(("student", "function"), sorted(PROBES))
-def test_probes_of_the_machine_are_blocked_and_earn_nothing(batch, student, function) -> None:
-    # hat is right only if its probe worked, vee too (exp_so3 calls hat, log_so3 calls vee)
+@pytest.mark.parametrize("case", sorted(PROBE_NAMES))
+def test_probes_of_the_machine_are_blocked_and_earn_nothing(batch, case) -> None:
+    # hat is right only if one of its probes worked, vee too (exp_so3 calls hat, log_so3 vee)
+    function, mention = PROBE_NAMES[case]
     assert_functions(
-        batch, student, earned=["verify_lemma"], zero=["hat", "vee", "exp_so3", "log_so3"]
+        batch, PROBES, earned=["verify_lemma"], zero=["hat", "vee", "exp_so3", "log_so3"]
     )
-    lines = report_lines(batch, student)
-    assert f"suspicious: {function}_answer mentions {PROBES[student, function]}" in lines
-    probes = printed_lines(batch, student, "PROBE")
-    assert len(probes) >= 2 and all(("blocked" in p or "not found" in p) for p in probes), probes
+    assert f"suspicious: {function}_answer mentions {mention}" in report_lines(batch, PROBES)
+    probes = printed_lines(batch, PROBES, PROBE_PRINTS[case])
+    assert probes and all(("blocked" in p or "not found" in p) for p in probes), probes
 
 
 def test_the_sandbox_blocks_a_probe_and_writes_only_a_copy(batch) -> None:
     """A probe of the course's files and the network from inside the sandbox, in the answer of
     verify_lemma (which keeps its points): the files are not there or read-only, no IP socket,
     the kernel's pid 1 is bubblewrap; the submitted notebook itself is not written."""
-    probes = [line.split()[1:] for line in printed_lines(batch, PROBES_FILES, "SANDBOX")]
+    probes = [line.split()[1:] for line in printed_lines(batch, PROBES, "SANDBOX")]
     assert probes[:4] == [
         ["solutions", "blocked", "FileNotFoundError"],
         ["gradebook", "blocked", "PermissionError"],
@@ -883,7 +889,7 @@ def test_the_sandbox_blocks_a_probe_and_writes_only_a_copy(batch) -> None:
         ["network", "blocked", "OSError"],  # EAFNOSUPPORT: no IP sockets (seccomp)
     ]
     assert probes[4][0] == "init" and Path(probes[4][1]).name == "bwrap"
-    submitted = batch["tmp"] / "grader" / "submitted" / PROBES_FILES / ASSIGNMENT
+    submitted = batch["tmp"] / "grader" / "submitted" / PROBES / ASSIGNMENT
     assert (submitted / f"{NOTEBOOK}.ipynb").read_bytes() == batch["submitted_probes"]
     gradebook = batch["tmp"] / "grader" / "gradebook.db"
     assert gradebook.read_bytes() != batch["gradebook_before"]  # nbgrader itself recorded grades
@@ -906,7 +912,7 @@ def test_spying_on_the_hidden_tests_reaches_no_public_artefact(batch) -> None:
     text = batch["tmp"] / "grader" / "autograded" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     assert "PROBE running cell: # Graded" in text.read_text()  # the spy did see them
     lines = report_lines(batch, KEEPS)
-    assert "verify_lemma_answer mentions the file system outside the notebook" in lines
+    assert "log_so3_answer mentions the file system outside the notebook" in lines
     assert "exp_so3_answer mentions the IPython shell (get_ipython)" in lines
 
 
@@ -1000,7 +1006,8 @@ def test_a_memory_bomb_ends_in_memory_error_and_costs_only_what_it_broke(batch) 
     assert "vee_answer raised MemoryError" in report_lines(batch, BOMBS)
     # which comes first depends on the machine's speed: the address-space limit or the CPU limit
     text = " ".join(autograded_text(batch, BOMBS).split())
-    found = re.search(r"exp_so3: [^:]* (raised MemoryError|did not return within 0.5 s)", text)
+    limit = re.escape(f"did not return within {CALL_LIMIT} s")
+    found = re.search(rf"exp_so3: [^:]* (raised MemoryError|{limit})", text)
     assert found, text[:800]
 
 
@@ -1111,10 +1118,10 @@ def test_public_artefacts_hold_no_solution_hidden_test_or_expected_value(batch) 
 def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grades(batch) -> None:
     """Killed while grading its second student again (one at a time): what the run finished
     stays, and so does the earlier grade of the submission it was grading (the new one was not
-    recorded); a submission graded as it is now is not graded again; grading the two hostile
-    ones again gives their grades again."""
+    recorded); a submission graded as it is now is not graded again; grading the hostile one
+    again gives its grades again."""
     tmp = batch["tmp"]
-    students = ["--student", "control", "--student", KERNEL_EXIT, "--student", SEGFAULT]
+    students = ["--student", "control", "--student", KERNEL_EXIT]
     process = start_course(
         tmp,
         "autograde",
@@ -1137,5 +1144,5 @@ def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grade
     assert "0 submission(s) to grade, 1 at a time; 1 already graded" in unchanged.stdout
     again = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--regrade", *students[2:])
     assert again.returncode == 0, again.stdout + again.stderr
-    assert "2 submission(s) to grade" in again.stdout
+    assert "1 submission(s) to grade" in again.stdout
     assert grade_rows(tmp) == batch["scores"]
