@@ -1,9 +1,10 @@
-"""A grade does not depend on how busy the grading machine is: honest submissions (a correct
-one, and one that prints 200 MB and whose function now and then computes for half of its
-per-call CPU limit) are graded with `course.py autograde --jobs 1` (sandbox on, the course's
-limits; the CPU limit per call smaller, so the slow calls cost less) once as the machine is,
-and once more with a CPU-bound process beside it (one per core would make the busy run as long
-as the rest of the suite's worker); every score must be the same, and full, both times."""
+"""A grade does not depend on how busy the grading machine is: an honest submission that prints
+200 MB and whose function now and then computes for half of its per-call CPU limit is graded
+with `course.py autograde --jobs 1` (sandbox on, the course's limits; the CPU limit per call
+smaller, so the slow calls cost less) once as the machine is, and once more with a CPU-bound
+process beside it (one per core would make the busy run as long as the rest of the suite's
+worker); every score must be the same, and full, both times. (A plain correct submission
+graded beside a busy one, every point and no finding: tests/test_grading_parallel.py.)"""
 
 from __future__ import annotations
 
@@ -93,7 +94,6 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
     source = nbformat.read(root / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = solution_code(source)
     submissions = {
-        "correct": {},
         "loud_and_slow": {
             "hat_answer": PRINTS_A_LOT + answers["hat_answer"],
             "exp_so3_answer": answers["exp_so3_answer"] + SLOW_NOW_AND_THEN,
@@ -113,8 +113,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
         subprocess.Popen([PY, "-c", "while True: pass"], stdin=subprocess.DEVNULL)
         for _ in range(HOGS)
     ]
-    try:
-        time.sleep(1)
+    try:  # (the hog computes from its start, while the run imports nbgrader)
         busy = grade(root)
         busy["hog_seconds"] = sum(cpu_seconds(hog.pid) for hog in hogs)
     finally:
@@ -156,4 +155,4 @@ def test_the_only_finding_is_the_cut_output_both_times(runs) -> None:
         }
         kinds = [fault["kind"] for fault in run["students"]["loud_and_slow"]["faults"]]
         assert kinds == ["output_cut"]
-        assert faults == {"correct": [], "loud_and_slow": ["output of hat_answer cut (too long)"]}
+        assert faults == {"loud_and_slow": ["output of hat_answer cut (too long)"]}
