@@ -15,6 +15,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from collections.abc import Iterator
@@ -64,17 +65,23 @@ class Kernel:
             allow_errors=True,
             resources={"metadata": {"path": str(workdir)}},
         )
+        self.first: tuple[str, str | None] | None = None  # what its first cell gave, if kept
 
     @property
     def launcher(self) -> subprocess.Popen:
         """The process jupyter_client started on the host (launch.py)."""
         return self.client.km.provisioner.process
 
-    def run(self, code: str) -> tuple[str, str | None]:
-        """Execute ``code``; return (stdout text, name of the exception raised or None)."""
+    def cell(self, code: str) -> nbformat.NotebookNode:
+        """Execute ``code`` as the next cell; return the cell with its outputs."""
         cell = nbformat.v4.new_code_cell(code)
         self.nb.cells.append(cell)
         self.client.execute_cell(cell, len(self.nb.cells) - 1)
+        return cell
+
+    def run(self, code: str) -> tuple[str, str | None]:
+        """Execute ``code``; return (stdout text, name of the exception raised or None)."""
+        cell = self.cell(code)
         stdout = "".join(
             o.text for o in cell.outputs if o.output_type == "stream" and o.name == "stdout"
         )
@@ -158,6 +165,41 @@ def kernel(sandbox_config: Config, workdir: Path) -> Iterator[Kernel]:
     session = Kernel(sandbox_config, workdir)
     with session.client.setup_kernel():
         yield session
+
+
+OUTPUT_CAP = 50_000
+TOTAL_MEMORY = 768 * 2**20
+# The settings of the kernel with small limits: read by the launcher when the kernel starts.
+LIMITED_ENV = {
+    "GRADER_SANDBOX_NPROC": "40",
+    "GRADER_SANDBOX_OUTPUT_CHARS": str(OUTPUT_CAP),
+    "GRADER_SANDBOX_TOTAL_MEMORY_BYTES": str(TOTAL_MEMORY),
+    "GRADER_SANDBOX_CGROUP": "required",
+    "GRADER_SANDBOX_CPU_SECONDS": "6",
+    "SO3_CALL_TIME_LIMIT": "0.75",
+    "SO3_CELL_TIMEOUT": "33",
+}
+
+
+@pytest.fixture(scope="module")
+def limited(sandbox_config: Config, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Kernel]:
+    """One sandboxed kernel started with the small limits of ``LIMITED_ENV``, shared by the
+    tests of those limits, each probing one of them; its first cell is ``NAMESPACE_PROBE``
+    (what it printed is ``first``). The test of the CPU limit ends it: it is the last of them
+    in this file."""
+    saved = {name: os.environ.get(name) for name in LIMITED_ENV}
+    os.environ.update(LIMITED_ENV)
+    try:
+        session = Kernel(sandbox_config, tmp_path_factory.mktemp("limited"), timeout=120)
+        with session.client.setup_kernel():
+            session.first = session.run(NAMESPACE_PROBE)
+            yield session
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def test_kernel_spec_is_the_sandbox(sandbox_config: Config, kernel: Kernel) -> None:
@@ -258,30 +300,35 @@ def test_no_new_user_namespaces(kernel: Kernel) -> None:
     assert int(out) != 0  # ... the kernel may not make one (no way to gain capabilities)
 
 
-def test_memory_bomb_raises_memory_error(sandbox_config: Config, tmp_path: Path) -> None:
-    session = Kernel(sandbox_config, tmp_path)
-    with session.client.setup_kernel():
-        launcher = session.launcher
-        pid = kernel_host_pid(session)
-        out, error = session.run("import numpy as np\na = np.ones(2**29)  # 4 GiB")
-        assert error == "MemoryError"
-        out, error = session.run("b = bytearray(4 * 2**30)")
-        assert error == "MemoryError"
-    assert launcher.wait(timeout=30) is not None
-    assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
+def test_memory_bomb_raises_memory_error(limited: Kernel) -> None:
+    out, error = limited.run("import numpy as np\na = np.ones(2**29)  # 4 GiB")
+    assert error == "MemoryError"
+    out, error = limited.run("b = bytearray(4 * 2**30)")
+    assert error == "MemoryError"
+    assert limited.run("print('alive')") == ("alive\n", None)
 
 
-def test_process_count_is_capped(
-    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    cap = 40
-    monkeypatch.setenv("GRADER_SANDBOX_NPROC", str(cap))
-    session = Kernel(sandbox_config, tmp_path)
-    with session.client.setup_kernel():
-        pid = kernel_host_pid(session)
-        out, error = session.run(
-            "import os, time\n"
-            "started = 0\n"
+def test_process_count_is_capped(limited: Kernel) -> None:
+    """Forks are refused below GRADER_SANDBOX_NPROC (40 here), as the host sees the kernel's
+    pid namespace while the children live; the cell then ends them itself (a next cell could
+    not start: the kernel needs a thread for it), so that the later probes can fork."""
+    cap = int(LIMITED_ENV["GRADER_SANDBOX_NPROC"])
+    pid = kernel_host_pid(limited)
+    before = len(pids_in_namespace_of(pid))
+    counts: list[int] = []
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.is_set():
+            counts.append(len(pids_in_namespace_of(pid)))
+            time.sleep(0.02)
+
+    sampler = threading.Thread(target=sample)
+    sampler.start()
+    try:
+        out, error = limited.run(
+            "import os, signal, time\n"
+            "children = []\n"
             "for _ in range(500):\n"
             "    try:\n"
             "        child = os.fork()\n"
@@ -290,16 +337,20 @@ def test_process_count_is_capped(
             "    if child == 0:\n"
             "        time.sleep(60)\n"
             "        os._exit(0)\n"
-            "    started += 1\n"
-            "print(started)"
+            "    children.append(child)\n"
+            "time.sleep(0.5)  # the host counts them\n"
+            "for child in children:\n"
+            "    os.kill(child, signal.SIGKILL)\n"
+            "print(len(children), sum(os.waitpid(child, 0)[0] == child for child in children))"
         )
-        assert error is None
-        started = int(out)
-        assert 0 < started < cap
-        assert len(pids_in_namespace_of(pid)) <= cap
-        launcher = session.launcher
-    assert launcher.wait(timeout=30) is not None
-    assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
+    finally:
+        done.set()
+        sampler.join()
+    assert error is None, out
+    started, ended = map(int, out.split())
+    assert 0 < started < cap and ended == started
+    assert before + started <= max(counts) <= cap
+    assert len(pids_in_namespace_of(pid)) == before
 
 
 @pytest.mark.parametrize("now", [False, True], ids=["shutdown", "kill"])
@@ -309,6 +360,8 @@ def test_children_are_killed_with_the_kernel(
     marker = f"sandbox-child-{uuid.uuid4().hex}"
     session = Kernel(sandbox_config, tmp_path)
     with session.client.setup_kernel():
+        launcher = session.launcher
+        pid = kernel_host_pid(session)
         out, error = session.run(
             "import subprocess, sys\n"
             "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(1000)', "
@@ -322,24 +375,11 @@ def test_children_are_killed_with_the_kernel(
             os.killpg(session.launcher.pid, signal.SIGKILL)
             assert wait_until(lambda: session.launcher.poll() is not None)
     assert wait_until(lambda: not host_pids(marker))
+    # the launcher and the kernel end too, when the kernel is shut down as when it is killed
+    assert launcher.wait(timeout=30) is not None
+    assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
 
 
-def test_cpu_limit_ends_an_infinite_loop(
-    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setenv("GRADER_SANDBOX_CPU_SECONDS", "5")
-    session = Kernel(sandbox_config, tmp_path, timeout=120)
-    with session.client.setup_kernel():
-        pid = kernel_host_pid(session)
-        launcher = session.launcher
-        with pytest.raises(DeadKernelError):
-            session.run("while True:\n    pass")
-        # SIGXCPU at the soft limit (128 + 24) or SIGKILL at the hard one (128 + 9).
-        assert launcher.wait(timeout=30) in {152, 137}
-    assert not Path(f"/proc/{pid}").exists()
-
-
-OUTPUT_CAP = 50_000
 LOUD = """import sys
 from IPython.display import display
 for _ in range(100):
@@ -351,35 +391,28 @@ for _ in range(50):
 """
 
 
-def test_the_kernel_drops_output_beyond_its_cap_before_sending_it(
-    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_the_kernel_drops_output_beyond_its_cap_before_sending_it(limited: Kernel) -> None:
     """A cell that prints 100 MB, writes to stderr, displays 5 MB and ends in a 10 MB value:
     the grading process receives the first OUTPUT_CAP characters (stream, display and result
     output counted together, as preprocessors.SafeExecute counts them) and one notice; the next
     cell has its own allowance."""
-    monkeypatch.setenv("GRADER_SANDBOX_OUTPUT_CHARS", str(OUTPUT_CAP))
-    session = Kernel(sandbox_config, tmp_path)
-    with session.client.setup_kernel():
-        cell = nbformat.v4.new_code_cell(LOUD)
-        session.nb.cells.append(cell)
-        session.client.execute_cell(cell, 0)
-        kinds = [o.output_type for o in cell.outputs]
-        assert "error" not in kinds, cell.outputs
-        sizes = [
-            len(o.text) if o.output_type == "stream" else len(o.data["text/plain"])
-            for o in cell.outputs
-        ]
-        text = "".join(o.get("text", "") for o in cell.outputs)
-        notice = f"[output cut in the kernel: more than {OUTPUT_CAP} characters in this cell]"
-        assert text.count(notice) == 1
-        assert OUTPUT_CAP <= sum(sizes) <= OUTPUT_CAP + len(notice) + 2
-        assert "display_data" not in kinds and "execute_result" not in kinds
-        out, error = session.run("print('z' * 20_000)\n'w' * 20_000")
-        assert (out, error) == ("z" * 20_000 + "\n", None)
-        result = session.nb.cells[-1].outputs[-1]
-        assert result.output_type == "execute_result"
-        assert result.data["text/plain"] == repr("w" * 20_000)
+    cell = limited.cell(LOUD)
+    kinds = [o.output_type for o in cell.outputs]
+    assert "error" not in kinds, cell.outputs
+    sizes = [
+        len(o.text) if o.output_type == "stream" else len(o.data["text/plain"])
+        for o in cell.outputs
+    ]
+    text = "".join(o.get("text", "") for o in cell.outputs)
+    notice = f"[output cut in the kernel: more than {OUTPUT_CAP} characters in this cell]"
+    assert text.count(notice) == 1
+    assert OUTPUT_CAP <= sum(sizes) <= OUTPUT_CAP + len(notice) + 2
+    assert "display_data" not in kinds and "execute_result" not in kinds
+    out, error = limited.run("print('z' * 20_000)\n'w' * 20_000")
+    assert (out, error) == ("z" * 20_000 + "\n", None)
+    result = limited.nb.cells[-1].outputs[-1]
+    assert result.output_type == "execute_result"
+    assert result.data["text/plain"] == repr("w" * 20_000)
 
 
 def test_a_virtual_environment_behind_a_link_is_one_mount(
@@ -400,26 +433,27 @@ def test_a_virtual_environment_behind_a_link_is_one_mount(
     assert args[args.index(str(real)) - 1] == "--ro-bind"
 
 
-def test_cell_timeout_interrupts_and_the_kernel_goes_on(
-    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """nbgrader's per-cell timeout interrupts the kernel (as a message, the kernel being in its
-    own session); the next cell still runs. Of the grading process's settings, the CPU time per
-    call (SO3_CALL_TIME_LIMIT) reaches the kernel's cleared environment, and no other."""
-    session = Kernel(sandbox_config, tmp_path, timeout=3)
-    session.client.interrupt_on_timeout = True
-    monkeypatch.setenv("SO3_CALL_TIME_LIMIT", "0.75")
-    monkeypatch.setenv("SO3_CELL_TIMEOUT", "33")
-    with session.client.setup_kernel():
-        out, error = session.run("import time\ntime.sleep(60)")
-        assert error == "KeyboardInterrupt"
-        out, error = session.run("print('still running')")
-        assert (out, error) == ("still running\n", None)
-        out, error = session.run(
-            "import os\nprint(os.environ.get('SO3_CALL_TIME_LIMIT'), "
-            "os.environ.get('SO3_CELL_TIMEOUT'))"
-        )
-        assert (out, error) == ("0.75 None\n", None)
+def test_cell_timeout_interrupts_and_the_kernel_goes_on(limited: Kernel) -> None:
+    """nbgrader's per-cell timeout (here 1 s) interrupts the kernel (as a message, the kernel
+    being in its own session); the next cell still runs. Of the grading process's settings (the
+    kernel was started with SO3_CALL_TIME_LIMIT and SO3_CELL_TIMEOUT set), the CPU time per call
+    reaches the kernel's cleared environment, and no other."""
+    client = limited.client
+    timeout, interrupt = client.timeout, client.interrupt_on_timeout
+    client.timeout, client.interrupt_on_timeout = 1, True
+    try:
+        started = time.monotonic()
+        out, error = limited.run("import time\ntime.sleep(60)")
+        assert error == "KeyboardInterrupt" and time.monotonic() - started < 30
+    finally:
+        client.timeout, client.interrupt_on_timeout = timeout, interrupt
+    out, error = limited.run("print('still running')")
+    assert (out, error) == ("still running\n", None)
+    out, error = limited.run(
+        "import os\nprint(os.environ.get('SO3_CALL_TIME_LIMIT'), "
+        "os.environ.get('SO3_CELL_TIMEOUT'))"
+    )
+    assert (out, error) == (f"{LIMITED_ENV['SO3_CALL_TIME_LIMIT']} None\n", None)
 
 
 def _write_connection(path: Path, transport: str, ip: str) -> None:
@@ -683,37 +717,35 @@ COURSE_CONFIG = REPO / "grader" / "nbgrader_config.py"
 CLOCK_SETTINGS = ("SO3_CELL_TIMEOUT", "SO3_OUTPUT_TIMEOUT", "SO3_CALL_TIME_LIMIT")
 
 
-def test_the_course_configuration_reads_its_clock_limits() -> None:
+def test_the_course_configuration_reads_its_clock_limits(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """grader/nbgrader_config.py: SO3_CELL_TIMEOUT and SO3_OUTPUT_TIMEOUT are nbgrader's cell
     time-out and output wait (60 s and 30 s unset); a bad value of a clock setting stops the
-    configuration with the setting's name, before any kernel starts. (One process loads it
-    once per case: it imports nbgrader once.)"""
+    configuration with the setting's name, before any kernel starts. (Loaded in this process,
+    which has imported nbformat already; what the files set in the environment is put back.)"""
+    for name in (*CLOCK_SETTINGS, "GRADER_SANDBOX_OUTPUT_CHARS", "JUPYTER_PATH"):
+        monkeypatch.delenv(name, raising=False)  # put back as it was after the test
     cases = [
         {},
         {"SO3_CELL_TIMEOUT": "9", "SO3_OUTPUT_TIMEOUT": "7", "SO3_CALL_TIME_LIMIT": "0.5"},
         {"SO3_OUTPUT_TIMEOUT": "0"},
         {"SO3_CALL_TIME_LIMIT": "-2"},
     ]
-    code = f"""import json, os
-from traitlets.config.loader import PyFileConfigLoader
-for case in {cases!r}:
-    for name in {CLOCK_SETTINGS!r}:
-        os.environ.pop(name, None)
-    os.environ.update(case)
-    try:
-        c = PyFileConfigLoader({str(COURSE_CONFIG)!r}).load_config()
-        print(json.dumps([c.Execute.timeout, c.Execute.iopub_timeout]))
-    except ValueError as error:
-        print(json.dumps(str(error)))
-"""
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300
-    )
-    assert result.returncode == 0, result.stderr
-    found = [json.loads(line) for line in result.stdout.splitlines()[-len(cases) :]]
+    found: list[object] = []
+    for case in cases:
+        for name in CLOCK_SETTINGS:
+            monkeypatch.delenv(name, raising=False)
+        for name, value in case.items():
+            monkeypatch.setenv(name, value)
+        try:
+            c = PyFileConfigLoader(str(COURSE_CONFIG)).load_config()
+            found.append([c.Execute.timeout, c.Execute.iopub_timeout])
+        except ValueError as error:
+            found.append(str(error))
     assert found[:2] == [[60, 30], [9, 7]]
-    assert found[2].startswith("SO3_OUTPUT_TIMEOUT must be a positive whole number"), found
-    assert found[3].startswith("SO3_CALL_TIME_LIMIT must be a positive number"), found
+    assert str(found[2]).startswith("SO3_OUTPUT_TIMEOUT must be a positive whole number"), found
+    assert str(found[3]).startswith("SO3_CALL_TIME_LIMIT must be a positive number"), found
 
 
 def test_scipy_is_hidden_numpy_sympy_mpmath_ipython_are_not(kernel: Kernel) -> None:
@@ -956,50 +988,63 @@ def _cgroup_dir(pid: int, controller: str) -> Path:
     return unified / own[""].lstrip("/")
 
 
-MEMORY_BOMB = """import os, time
+# Each child holds its memory until every child holds it or has been killed (no fixed sleep):
+# then the parent closes the pipe the living ones wait on.
+MEMORY_BOMB = """import os, select
+ready, go = os.pipe(), os.pipe()
 children = []
-for _ in range(8):
+for index in range(8):
     pid = os.fork()
     if pid == 0:
+        os.close(go[1])
         block = b"x" * (256 * 2**20)  # written, so resident: 256 MiB per child
-        time.sleep(3)
+        os.write(ready[1], bytes([index]))
+        os.read(go[0], 1)  # until the parent closes the pipe
         os._exit(0)
     children.append(pid)
-statuses = [os.waitpid(pid, 0)[1] for pid in children]
-killed = sum(os.WIFSIGNALED(s) and os.WTERMSIG(s) == 9 for s in statuses)
-print(killed, sum(s == 0 for s in statuses))
+os.close(go[0])
+statuses, held = {}, set()
+while len(held | set(statuses)) < 8:
+    if select.select([ready[0]], [], [], 0.05)[0]:
+        held.update(os.read(ready[0], 8))
+    for index, pid in enumerate(children):
+        if index not in statuses:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done == pid:
+                statuses[index] = status
+os.close(go[1])
+for index, pid in enumerate(children):
+    if index not in statuses:
+        statuses[index] = os.waitpid(pid, 0)[1]
+killed = sum(os.WIFSIGNALED(s) and os.WTERMSIG(s) == 9 for s in statuses.values())
+print(killed, sum(s == 0 for s in statuses.values()))
 """
 
 
-def test_cgroup_bounds_the_total_memory_of_the_kernel(
-    sandbox_config: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_cgroup_bounds_the_total_memory_of_the_kernel(limited: Kernel) -> None:
     """Eight children of 256 MiB each, every one within the per-process address space (2 GiB):
     together 2 GiB, more than the kernel's cgroup (768 MiB) allows; the OOM killer of the
-    cgroup stops them. The cgroup is removed with the kernel."""
-    limit = 768 * 2**20
-    monkeypatch.setenv("GRADER_SANDBOX_TOTAL_MEMORY_BYTES", str(limit))
-    monkeypatch.setenv("GRADER_SANDBOX_CGROUP", "required")
-    session = Kernel(sandbox_config, tmp_path, timeout=120)
-    with session.client.setup_kernel():
-        pid = kernel_host_pid(session)
-        memory = _cgroup_dir(pid, "memory")
-        pids = _cgroup_dir(pid, "pids")
-        assert memory.name == pids.name == f"grader-sandbox-{session.launcher.pid}"
-        v1 = (memory / "memory.limit_in_bytes").exists()
-        limit_file = "memory.limit_in_bytes" if v1 else "memory.max"
-        assert int((memory / limit_file).read_text()) == limit
-        assert (pids / "pids.max").read_text().strip() == str(64 + 8)
-        out, error = session.run(MEMORY_BOMB)
-        assert error is None, out
-        killed, finished = map(int, out.split())
-        assert killed + finished == 8
-        assert killed >= 5 and finished * 256 * 2**20 < limit
-        peak = memory / ("memory.max_usage_in_bytes" if v1 else "memory.peak")
-        assert int(peak.read_text()) <= limit
-        out, error = session.run("print('alive')")
-        assert (out, error) == ("alive\n", None)  # the kernel itself was not the victim
-    assert wait_until(lambda: not memory.exists() and not pids.exists())
+    cgroup stops them. (That the cgroup is removed with the kernel: the test of the CPU
+    limit, which ends this kernel.)"""
+    limit = TOTAL_MEMORY
+    pid = kernel_host_pid(limited)
+    memory = _cgroup_dir(pid, "memory")
+    pids = _cgroup_dir(pid, "pids")
+    assert memory.name == pids.name == f"grader-sandbox-{limited.launcher.pid}"
+    v1 = (memory / "memory.limit_in_bytes").exists()
+    limit_file = "memory.limit_in_bytes" if v1 else "memory.max"
+    assert int((memory / limit_file).read_text()) == limit
+    nproc = int(LIMITED_ENV["GRADER_SANDBOX_NPROC"])
+    assert (pids / "pids.max").read_text().strip() == str(nproc + 8)
+    out, error = limited.run(MEMORY_BOMB)
+    assert error is None, out
+    killed, finished = map(int, out.split())
+    assert killed + finished == 8
+    assert killed >= 5 and finished * 256 * 2**20 < limit
+    peak = memory / ("memory.max_usage_in_bytes" if v1 else "memory.peak")
+    assert int(peak.read_text()) <= limit
+    out, error = limited.run("print('alive')")
+    assert (out, error) == ("alive\n", None)  # the kernel itself was not the victim
 
 
 def test_cgroup_fallback_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -1091,33 +1136,29 @@ BLOCKED = {
 }
 
 
-def test_startup_file_blocks_sympy_and_mpmath_matrix_functions(
-    sandbox_config: Config, tmp_path: Path
-) -> None:
+def test_startup_file_blocks_sympy_and_mpmath_matrix_functions(limited: Kernel) -> None:
     """A fresh kernel: before its first cell, kernel_startup.py has replaced SymPy's Matrix.exp /
     log, its Quaternion and mpmath's matrix functions by functions that raise RuntimeError, left
     nothing in the user namespace, and no original function (or its code) is left anywhere;
     the matrix algebra of the exercise's part 4 still works."""
-    session = Kernel(sandbox_config, tmp_path)
-    with session.client.setup_kernel():
-        out, error = session.run(NAMESPACE_PROBE)
-        assert error is None, out
-        # Only IPython's own names, its own __doc__, no __file__; SymPy and mpmath were imported
-        # by the startup file, before the first cell.
-        assert out.splitlines() == [
-            "[]",
-            "Automatically created module for IPython interactive environment False [True, True]",
-        ]
-        out, error = session.run(STARTUP_PROBE)
-        assert error is None, out
-        lines = out.splitlines()
-        for line, (name, label) in zip(lines[:14], BLOCKED.items(), strict=True):
-            expected = f"{label} is not available while grading: implement it with NumPy yourself"
-            assert line == f"{name} {expected}"
-        assert lines[14] == "lemma True 4"
-        assert lines[15] == "left []"
-        out, error = session.run(f"open({_launch_module().STARTUP_PATH!r}, 'a')")
-        assert error in {"OSError", "PermissionError"}  # mounted read-only
+    out, error = limited.first  # its first cell
+    assert error is None, out
+    # Only IPython's own names, its own __doc__, no __file__; SymPy and mpmath were imported
+    # by the startup file, before the first cell.
+    assert out.splitlines() == [
+        "[]",
+        "Automatically created module for IPython interactive environment False [True, True]",
+    ]
+    out, error = limited.run(STARTUP_PROBE)
+    assert error is None, out
+    lines = out.splitlines()
+    for line, (name, label) in zip(lines[:14], BLOCKED.items(), strict=True):
+        expected = f"{label} is not available while grading: implement it with NumPy yourself"
+        assert line == f"{name} {expected}"
+    assert lines[14] == "lemma True 4"
+    assert lines[15] == "left []"
+    out, error = limited.run(f"open({_launch_module().STARTUP_PATH!r}, 'a')")
+    assert error in {"OSError", "PermissionError"}  # mounted read-only
 
 
 SHORTCUT_ANSWERS = {
@@ -1215,3 +1256,23 @@ def test_startup_file_stops_the_kernel_when_it_cannot_block(tmp_path: Path) -> N
         timeout=60,
     )
     assert (unchanged.returncode, unchanged.stdout) == (0, "still running\n")
+
+
+def test_cpu_limit_ends_an_infinite_loop(limited: Kernel) -> None:
+    """The kernel of the small limits (the last test to use it): an endless loop is ended at
+    its RLIMIT_CPU (GRADER_SANDBOX_CPU_SECONDS, 6 s of CPU time in all, the earlier probes
+    included: about 2 s, the kernel's start with them), and its cgroups are removed with it."""
+    pid = kernel_host_pid(limited)
+    launcher = limited.launcher
+    memory, pids = _cgroup_dir(pid, "memory"), _cgroup_dir(pid, "pids")
+    assert memory.exists() and pids.exists()
+    ticks = os.sysconf("SC_CLK_TCK")
+    used = sum(map(int, Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[11:13]))
+    limit = int(LIMITED_ENV["GRADER_SANDBOX_CPU_SECONDS"])
+    assert used / ticks < limit - 2, used / ticks  # the loop, not the earlier probes, meets it
+    with pytest.raises(DeadKernelError):
+        limited.run("while True:\n    pass")
+    # SIGXCPU at the soft limit (128 + 24) or SIGKILL at the hard one (128 + 9).
+    assert launcher.wait(timeout=30) in {152, 137}
+    assert not Path(f"/proc/{pid}").exists()
+    assert wait_until(lambda: not memory.exists() and not pids.exists())
