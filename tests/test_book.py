@@ -5,10 +5,12 @@ lists them, and a page of `book/` or a notebook of `notebooks/derivations/` miss
 `_toc.yml` (or an entry without its file) fails a test. Static checks read the sources
 (`_config.yml`, `_toc.yml`, the pages). The browser test
 serves the built book (`_build/html`, made by `make book`; another build with
-``SO3_BOOK_HTML=<folder>/_build/html``) on 127.0.0.1, opens every page in headless Chromium and
-checks what a reader would see: typeset math, loaded images, working internal links, no console
-error, nothing fetched from outside the local server, no solution code anywhere, no display
-formula wider than the text column at a desktop width, and no text wider than a phone's screen.
+``SO3_BOOK_HTML=<folder>/_build/html``) on 127.0.0.1, opens every page in headless Chromium once
+and checks what a reader would see: typeset math, loaded images, working internal links, no
+console error, nothing fetched from outside the local server, no solution code anywhere, no
+display formula wider than the text column at a desktop width, and, the same load resized, no
+text wider than a phone's screen (Reader.visit). The pages with an interactive figure get these
+checks in tests/test_book_figures.py, on the load that checks their figures.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import ast
 import contextlib
 import functools
+import json
 import os
 import re
 import shutil
@@ -25,6 +28,7 @@ import tempfile
 import threading
 import time
 import tomllib
+from collections.abc import Callable
 from html.parser import HTMLParser
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -382,9 +386,14 @@ def test_every_built_file_is_free_of_solutions() -> None:
 
 MATH_CHECK_JS = """
 async () => {
-  if (window.MathJax && MathJax.startup && MathJax.startup.promise) {
-    await MathJax.startup.promise;
+  // right after the load event: MathJax (a deferred script) has started; its startup promise
+  // is the first typesetting of the page
+  const started = () => window.MathJax && MathJax.startup && MathJax.startup.promise;
+  const until = performance.now() + 20000;
+  while (document.querySelector('.math') && !started() && performance.now() < until) {
+    await new Promise(done => setTimeout(done, 50));
   }
+  if (started()) await MathJax.startup.promise;
   const math = Array.from(document.querySelectorAll('.math'));
   const untypeset = math.filter(el => !el.querySelector('mjx-container')).length;
   return {
@@ -401,6 +410,7 @@ WIDE_DISPLAYS_JS = """
 async () => {
   if (!(window.MathJax && MathJax.startup && MathJax.startup.document)) return [];
   await MathJax.startup.promise;
+  await document.fonts.ready;  // MathJax's fonts, which it requests as it typesets
   const tex = new Map();
   for (const item of MathJax.startup.document.math) {
     if (item.display) tex.set(item.typesetRoot, item.math);
@@ -426,6 +436,7 @@ async () => {
   // the new width's layout, once the theme's transitions (the sidebar sliding away) are over
   await new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)));
   await Promise.all(document.getAnimations().map(a => a.finished.catch(() => null)));
+  await document.fonts.ready;
   const vw = document.documentElement.clientWidth;
   const problems = [];
   const root = document.documentElement;
@@ -500,11 +511,13 @@ class QuietNetwork:
     def wait(self, page: object, timeout: float = 30.0) -> bool:
         """True once no request has been open for `quiet` seconds; False after `timeout`."""
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            page.wait_for_timeout(100)  # lets Playwright deliver the request events
+        while True:
+            page.wait_for_timeout(10)  # a round trip: Playwright delivers the request events
             if not self.pending and time.monotonic() - self.last >= self.quiet:
                 return True
-        return False
+            if time.monotonic() > deadline:
+                return False
+            page.wait_for_timeout(90)
 
 
 @contextlib.contextmanager
@@ -531,69 +544,130 @@ def offline_browser(prefix: str):
         shutil.rmtree(profile, ignore_errors=True)
 
 
+def figure_pages() -> list[str]:
+    """The built pages with an interactive 3-D figure (relative to _build/html): opened by
+    tests/test_book_figures.py, which makes the checks of Reader.visit on its load of them."""
+    return [
+        path.relative_to(HTML).as_posix()
+        for path in built_pages()
+        if 'class="figure3d"' in path.read_text(errors="replace")
+    ]
+
+
+class Reader:
+    """One tab of offline_browser, and what it records: console errors and uncaught exceptions
+    of the page, and responses with an error status (a missing file of the book)."""
+
+    def __init__(self, context: object, server: str) -> None:
+        self.server = server
+        self.network = QuietNetwork(context)
+        self.failures: list[str] = []
+        context.on(
+            "response",
+            lambda r: self.failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
+        )
+        self.page = context.new_page()
+        self.console: list[str] = []
+        self.page.on(
+            "console", lambda m: self.console.append(m.text) if m.type == "error" else None
+        )
+        self.page.on("pageerror", lambda e: self.console.append(f"uncaught: {e}"))
+        self.solution = [squash(line) for line in solution_lines()]
+
+    def visit(self, rel: str, more: Callable[[], list[str]] | None = None) -> list[str]:
+        """Opens the page at the desktop width and returns what a reader would find wrong:
+        math not typeset, an image not loaded, a console error, solution code, a broken
+        internal link, a display formula wider than the text column; then `more()` (checks of
+        the same load, at the desktop width), then the phone layout (NARROW_JS), after a
+        resize of the same load. A screenshot of a page with a problem goes to
+        tests/artifacts/. Back on a blank page at the desktop width after."""
+        page = self.page
+        self.console.clear()
+        page.goto(self.server + rel, wait_until="load")
+        problems: list[str] = []
+        if rel == "index.html":  # a redirect to the root page
+            if not self.network.wait(page):
+                problems.append(f"{rel}: requests still open: {self.network.open()}")
+            page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
+            self._leave()
+            return problems
+        math = page.evaluate(MATH_CHECK_JS)
+        has_math = math["math"] > 0
+        if has_math and not str(math["version"]).startswith("3."):
+            problems.append(f"{rel}: MathJax version {math['version']}")
+        if has_math and (math["containers"] == 0 or math["untypeset"]):
+            problems.append(f"{rel}: {math['untypeset']} of {math['math']} not typeset")
+        if math["merrors"]:
+            problems.append(f"{rel}: {math['merrors']} MathJax errors")
+        text = page.inner_text("body")
+        if "Math input error" in text:
+            problems.append(f"{rel}: 'Math input error'")
+        for image in page.evaluate(IMAGES_JS):
+            if not image["ok"]:
+                problems.append(f"{rel}: image not loaded {image['src']}")
+        html_now = page.content()
+        for marker in FORBIDDEN_MARKERS:
+            if marker in html_now:
+                problems.append(f"{rel}: contains {marker!r}")
+        flat = squash(text)
+        problems.extend(f"{rel}: solution line {s!r}" for s in self.solution if s in flat)
+        hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
+        problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, self.server))
+        for wide in page.evaluate(WIDE_DISPLAYS_JS):
+            problems.append(
+                f"{rel}: display {wide['width']}px wide in a {wide['box']}px column "
+                f"at {DESKTOP['width']}px: {wide['tex']}"
+            )
+        if more is not None:
+            problems.extend(more())
+        if problems:
+            self._screenshot(rel, "")
+        page.set_viewport_size(PHONE)
+        narrow = page.evaluate(NARROW_JS)
+        problems.extend(f"{rel}: at {PHONE['width']}px, {p}" for p in narrow)
+        if narrow:
+            self._screenshot(rel, "-phone")
+        # what the page still loads (nothing, mostly: the checks above took their time)
+        if not self.network.wait(page):
+            problems.append(f"{rel}: requests still open: {self.network.open()}")
+        problems.extend(f"{rel}: console error {c}" for c in self.console)
+        self._leave()
+        return problems
+
+    def _screenshot(self, rel: str, suffix: str) -> None:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        self.page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + suffix + ".png")))
+
+    def _leave(self) -> None:
+        """A blank page, then the desktop width: a page resized back would lay its math out
+        (and draw its figures) again, for nothing."""
+        self.page.goto("about:blank")
+        self.page.set_viewport_size(DESKTOP)
+
+    def failed(self) -> list[str]:
+        return [f"failed request: {failure}" for failure in self.failures]
+
+
 def test_book_in_headless_chromium(server: str) -> None:
+    """Every built page, each once, as Reader.visit checks it (the pages with an interactive
+    figure: on the load of tests/test_book_figures.py, which makes the same checks); nothing
+    fetched from outside 127.0.0.1, MathJax and its fonts from the book."""
     assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
     pages = built_pages()
     opened = {path.relative_to(HTML).with_suffix("").as_posix() for path in pages}
     unbuilt = [docname for docname in TOC.docnames if docname not in opened]
     assert not unbuilt, f"pages of _toc.yml missing from the build: {unbuilt}"
-    solution = [squash(line) for line in solution_lines()]
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    failures: list[str] = []
+    figures = figure_pages()
+    assert figures, "no page has an interactive figure (tests/test_book_figures.py checks them)"
     problems: list[str] = []
     with offline_browser("book-chromium-") as (context, requests):
-        network = QuietNetwork(context)
         # nothing may leave the local server: such requests are recorded (offline_browser) and fail
         # at the proxy of CHROMIUM_ARGS
-        context.on(
-            "response",
-            lambda r: failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
-        )
-        page = context.new_page()
-        console: list[str] = []
-        page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
+        reader = Reader(context, server)
         for path in pages:
             rel = path.relative_to(HTML).as_posix()
-            console.clear()
-            page.goto(server + rel, wait_until="load")
-            if not network.wait(page):
-                problems.append(f"{rel}: requests still open: {network.open()}")
-            if rel == "index.html":  # a redirect to the root page
-                page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
-                continue
-            math = page.evaluate(MATH_CHECK_JS)
-            has_math = math["math"] > 0
-            if has_math and not str(math["version"]).startswith("3."):
-                problems.append(f"{rel}: MathJax version {math['version']}")
-            if has_math and (math["containers"] == 0 or math["untypeset"]):
-                problems.append(f"{rel}: {math['untypeset']} of {math['math']} not typeset")
-            if math["merrors"]:
-                problems.append(f"{rel}: {math['merrors']} MathJax errors")
-            text = page.inner_text("body")
-            if "Math input error" in text:
-                problems.append(f"{rel}: 'Math input error'")
-            for image in page.evaluate(IMAGES_JS):
-                if not image["ok"]:
-                    problems.append(f"{rel}: image not loaded {image['src']}")
-            problems.extend(f"{rel}: console error {c}" for c in console)
-            html_now = page.content()
-            for marker in FORBIDDEN_MARKERS:
-                if marker in html_now:
-                    problems.append(f"{rel}: contains {marker!r}")
-            flat = squash(text)
-            problems.extend(f"{rel}: solution line {s!r}" for s in solution if s in flat)
-            hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
-            problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, server))
-            for wide in page.evaluate(WIDE_DISPLAYS_JS):
-                problems.append(
-                    f"{rel}: display {wide['width']}px wide in a {wide['box']}px column "
-                    f"at {DESKTOP['width']}px: {wide['tex']}"
-                )
-            page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + ".png")))
-            page.set_viewport_size(PHONE)
-            problems.extend(f"{rel}: at {PHONE['width']}px, {p}" for p in page.evaluate(NARROW_JS))
-            page.set_viewport_size(DESKTOP)
+            if rel not in figures:
+                problems.extend(reader.visit(rel))
     outside = [
         url
         for url in requests
@@ -601,7 +675,7 @@ def test_book_in_headless_chromium(server: str) -> None:
         and urlsplit(url).hostname != "127.0.0.1"
     ]
     problems.extend(f"request left 127.0.0.1: {url}" for url in sorted(set(outside)))
-    problems.extend(f"failed request: {failure}" for failure in failures)
+    problems.extend(reader.failed())
     mathjax = [u for u in requests if "/_static/mathjax/" in u]
     if not any(u.split("?")[0].endswith("/tex-chtml.js") for u in mathjax):
         problems.append("MathJax was not loaded from the book")
@@ -646,38 +720,64 @@ print(6 * 7)
 """
 
 
+# The builds of the test below, in one Python (Sphinx and myst-nb imported once, not once a build,
+# and jsonschema's grammars left out as grader/__init__.py does: most of a build's time). From
+# stdin (JSON), each build's conf.py and page: written, built, its executed notebook copied to
+# <notebook>.<n>. myst-nb's cache client is put back as imported before each build: the extension
+# patches it for the process, and a build without the extension must see myst-nb alone, as a
+# process of its own would.
+SPHINX_BUILDS = """
+import json, shutil, sys
+sys.modules.setdefault("rfc3987_syntax", None)
+from myst_nb.core.execute.cache import NotebookClientCache
+from sphinx.cmd.build import build_main
+source, out, executed = sys.argv[1:4]
+start_client = NotebookClientCache.start_client
+for n, (conf, page) in enumerate(json.load(sys.stdin)):
+    open(f"{source}/conf.py", "w").write(conf)
+    open(f"{source}/index.md", "w").write(page)
+    NotebookClientCache.start_client = start_client
+    if build_main(["-q", "-b", "html", source, out]):
+        sys.exit(f"build {n} failed")
+    shutil.copy(executed, f"{executed}.{n}")
+"""
+
+
 def test_a_rebuild_from_the_execution_cache_writes_the_executed_notebook(tmp_path: Path) -> None:
     """A rebuild after an edit of a notebook's prose alone takes its outputs from the cache
     (execute_notebooks: cache); the notebook written for the reader (jupyter_execute/ and the
     .ipynb download) must still carry them. myst-nb 1.4.0 writes the unexecuted notebook then:
     shown here without book/_ext/cached_notebooks.py, fixed with it (if myst-nb fixes it, the
-    first assertion fails and the extension can go)."""
+    second assertion fails and the extension can go). Three builds of a one-page project, in
+    one Python (SPHINX_BUILDS)."""
     source, out = tmp_path / "src", tmp_path / "out"
     source.mkdir()
-    page = source / "index.md"
+    # myst-nb writes the executed notebook beside the HTML folder, as _build/jupyter_execute
+    executed = tmp_path / "jupyter_execute" / "index.ipynb"
 
-    def build(prose: str, fixed: bool) -> nbformat.NotebookNode:
+    def conf(fixed: bool) -> str:
         extensions = ["myst_nb", *(["cached_notebooks"] if fixed else [])]
-        (source / "conf.py").write_text(
+        return (
             f"import sys\nsys.path.insert(0, {str(BOOK / '_ext')!r})\n"
             f"extensions = {extensions!r}\nnb_execution_mode = 'cache'\n"
             f"nb_execution_cache_path = {str(tmp_path / 'cache')!r}\n"
         )
-        page.write_text(CACHED_PAGE.format(prose=prose))
-        done = subprocess.run(
-            [sys.executable, "-m", "sphinx", "-q", "-b", "html", str(source), str(out)],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        assert done.returncode == 0, done.stdout + done.stderr
-        # myst-nb writes the executed notebook beside the HTML folder, as _build/jupyter_execute
-        return nbformat.read(tmp_path / "jupyter_execute" / "index.ipynb", as_version=4)
 
-    def outputs(nb: nbformat.NotebookNode) -> list[str]:
+    builds = [("First words.", True), ("Other words.", False), ("Third words.", True)]
+    done = subprocess.run(
+        [sys.executable, "-c", SPHINX_BUILDS, str(source), str(out), str(executed)],
+        input=json.dumps([[conf(fixed), CACHED_PAGE.format(prose=p)] for p, fixed in builds]),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+
+    def outputs(n: int) -> list[str]:
+        nb = nbformat.read(f"{executed}.{n}", as_version=4)
         return [o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs]
 
-    assert outputs(build("First words.", fixed=True)) == ["42\n"]  # executed: a cache miss
-    assert outputs(build("Other words.", fixed=False)) == []  # cache hit, the bug
-    assert outputs(build("Third words.", fixed=True)) == ["42\n"]  # cache hit, fixed
+    assert outputs(0) == ["42\n"]  # executed: a cache miss
+    assert outputs(1) == []  # cache hit, the bug
+    assert outputs(2) == ["42\n"]  # cache hit, fixed
     assert "42" in (out / "index.html").read_text()

@@ -7,13 +7,16 @@ turns when dragged and zooms when scrolled (the camera changes), its slider chan
 data, its static image (for print and readers without JavaScript) is there, and the page fetches
 nothing outside the book's folder. The numbers each figure was made from (the page's own code,
 SciPy and the book's formulas) are checked against the reference module, ``solutions/``.
-Screenshots: tests/artifacts/figures/<figure>.png.
+On the same load, each figure page gets the checks tests/test_book.py makes of every other page
+(Reader.visit: typeset math, images, links, console, solution code, display widths, the phone
+layout), which that module leaves to this one. Screenshots: tests/artifacts/figures/<figure>.png.
 """
 
 from __future__ import annotations
 
 import gzip
 import io
+import time
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
@@ -24,13 +27,24 @@ import pytest
 from solutions.calculus import compose_covariance_se3
 from solutions.se3 import exp_se3, log_se3
 from solutions.so3 import exp_so3, log_so3
-from tests.test_book import CHROMIUM, HTML, ROOT, offline_browser, require_build, server
+from tests.test_book import (
+    CHROMIUM,
+    HTML,
+    ROOT,
+    Reader,
+    figure_pages,
+    offline_browser,
+    require_build,
+    server,
+)
 
 pytestmark = pytest.mark.slow
 
 ARTIFACTS = ROOT / "tests" / "artifacts" / "figures"
 PAGE_LIMIT = 5_000_000  # bytes: a page, and everything it loads (as a web server sends it, gzip)
 ATOL = 2e-5  # the pages round the figures' numbers to 5 decimals
+MIN_COLOURS = 50  # in a screenshot of a figure: fewer, and it is blank
+WAIT_MS = 10_000  # for a figure to follow the mouse or its slider (the checks then tell)
 FIGURES = {  # page: the ids of its figures (figure3d-<name>)
     "book/rodrigues.html": ["rodrigues-frame"],
     "book/se3-exponential.html": ["screw-motion"],
@@ -146,22 +160,76 @@ CHECKS = {
     "banana": check_banana,
 }
 
+# the state of a figure: the fields asked for (the figure's spec and drawn data are large)
 FIGURE_STATE_JS = """
-(id) => {
+([id, fields]) => {
   const figure = document.getElementById(id);
   const gd = figure.querySelector('.figure3d-plot');
-  const canvas = gd.querySelector('canvas');
-  const eye = gd._fullLayout.scene._scene.getCamera().eye;  // the live camera
   const slider = gd._fullLayout.sliders[0];
-  return {
-    drawn: figure.classList.contains('figure3d-drawn'),
-    canvas: canvas ? [canvas.width, canvas.height] : null,
-    eye: [eye.x, eye.y, eye.z],
-    active: slider.active,
-    steps: slider.steps.length,
-    data: gd.data.map(t => [Array.from(t.x || []), Array.from(t.y || []), Array.from(t.z || [])]),
-    spec: JSON.parse(figure.querySelector('script.figure3d-spec').textContent),
+  const state = {
+    drawn: () => figure.classList.contains('figure3d-drawn'),
+    canvas: () => {
+      const canvas = gd.querySelector('canvas');
+      return canvas ? [canvas.width, canvas.height] : null;
+    },
+    eye: () => {
+      const eye = gd._fullLayout.scene._scene.getCamera().eye;  // the live camera
+      return [eye.x, eye.y, eye.z];
+    },
+    active: () => slider.active,
+    steps: () => slider.steps.length,
+    data: () => gd.data.map(
+      t => [Array.from(t.x || []), Array.from(t.y || []), Array.from(t.z || [])]),
+    spec: () => JSON.parse(figure.querySelector('script.figure3d-spec').textContent),
   };
+  return Object.fromEntries(fields.map(f => [f, state[f]()]));
+}
+"""
+
+# Waits (up to `ms`) until the live camera differs from `eye` (its distance from the origin, if
+# `radial`) and was the same on two frames running; returns nothing (the test reads the camera).
+CAMERA_MOVED_JS = """
+async ([id, eye, radial, ms]) => {
+  const gd = document.getElementById(id).querySelector('.figure3d-plot');
+  const now = () => {
+    const e = gd._fullLayout.scene._scene.getCamera().eye;
+    return [e.x, e.y, e.z];
+  };
+  const norm = v => Math.hypot(...v);
+  const moved = v => radial ? Math.abs(norm(v) - norm(eye)) > 1e-3 * norm(eye)
+                            : v.some((x, i) => Math.abs(x - eye[i]) > 1e-3);
+  const until = performance.now() + ms;
+  let last = null;
+  while (performance.now() < until) {
+    await new Promise(done => requestAnimationFrame(done));
+    const seen = now();
+    if (moved(seen) && last && seen.every((x, i) => x === last[i])) return;
+    last = seen;
+  }
+}
+"""
+
+# Waits (up to `ms`) until the slider is off step `start` and the drawn traces are those of the
+# frame of its step (plotly's copy of the spec's frames), on two frames running.
+SLIDER_MOVED_JS = """
+async ([id, start, ms]) => {
+  const gd = document.getElementById(id).querySelector('.figure3d-plot');
+  const same = (a, b) => a.length === b.length && a.every(
+    (x, i) => x === b[i] || (x == null && b[i] == null) || Math.abs(x - b[i]) < 1e-9);
+  const shown = () => {
+    const active = gd._fullLayout.sliders[0].active;
+    const frame = gd._transitionData._frames[active];
+    return active !== start && frame.traces.every((index, k) => ['x', 'y', 'z'].every(
+      c => same(Array.from(gd.data[index][c] || []), frame.data[k][c] || [])));
+  };
+  const until = performance.now() + ms;
+  let before = false;
+  while (performance.now() < until) {
+    await new Promise(done => requestAnimationFrame(done));
+    const now = shown();
+    if (now && before) return;
+    before = now;
+  }
 }
 """
 
@@ -200,25 +268,27 @@ def test_figure_pages_load_plotly_and_only_they(server: str) -> None:
 
 
 def test_figures_in_headless_chromium(server: str) -> None:
+    """Each figure page, once: its figures (check_figure), then the checks of every page of
+    tests/test_book.py (Reader.visit, which leaves these pages to this test), its weight, and
+    nothing requested outside the book nor failed."""
     assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
     require_build()
+    assert sorted(FIGURES) == figure_pages(), "FIGURES: not the pages with a figure"
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     problems: list[str] = []
     with offline_browser("figures-chromium-") as (context, requests):
-        page = context.new_page()
-        console: list[str] = []
-        page.on("console", lambda m: console.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: console.append(f"uncaught: {e}"))
+        reader = Reader(context, server)
         for rel, names in FIGURES.items():
-            console.clear()
             first = len(requests)
-            page.goto(server + rel, wait_until="load")
-            for name in names:
-                problems.extend(check_figure(page, rel, name))
-            problems.extend(f"{rel}: console error {c}" for c in console)
+
+            def figures(rel: str = rel, names: list[str] = names) -> list[str]:
+                return [p for name in names for p in check_figure(reader.page, rel, name)]
+
+            problems.extend(reader.visit(rel, figures))
             problems.extend(page_weight(rel, requests[first:], server))
     outside = sorted({u for u in requests if not u.startswith(server)} - {"about:blank"})
     problems.extend(f"request outside the book: {u}" for u in outside if not u.startswith("data:"))
+    problems.extend(reader.failed())
     assert not problems, "\n".join(problems[:40])
 
 
@@ -241,16 +311,15 @@ def check_figure(page: object, rel: str, name: str) -> list[str]:
     fid = f"figure3d-{name}"
     where = f"{rel}#{fid}"
     page.wait_for_selector(f"#{fid}.figure3d-drawn", timeout=60_000)
-    page.wait_for_timeout(300)
     plot = page.locator(f"#{fid} .figure3d-plot")
     plot.scroll_into_view_if_needed()
     problems = []
-    before = page.evaluate(FIGURE_STATE_JS, fid)
+    before = page.evaluate(FIGURE_STATE_JS, [fid, ["canvas", "eye", "active", "steps", "spec"]])
     if not before["canvas"] or min(before["canvas"]) < 100:
         problems.append(f"{where}: no canvas drawn ({before['canvas']})")
-    shot = plot.screenshot(path=str(ARTIFACTS / f"{name}.png"))
-    if distinct_colours(shot) < 50:
-        problems.append(f"{where}: the figure is blank ({distinct_colours(shot)} colours)")
+    colours = drawn_colours(page, plot, ARTIFACTS / f"{name}.png")
+    if colours < MIN_COLOURS:
+        problems.append(f"{where}: the figure is blank ({colours} colours)")
     try:
         CHECKS[name](before["spec"])
     except AssertionError as error:
@@ -266,16 +335,16 @@ def check_figure(page: object, rel: str, name: str) -> list[str]:
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.45
     page.mouse.move(cx, cy)
     page.mouse.down()
-    page.mouse.move(cx + 150, cy + 40, steps=12)
+    page.mouse.move(cx + 150, cy + 40)  # one step: each redraws the scene, in software
     page.mouse.up()
-    page.wait_for_timeout(400)
-    turned = page.evaluate(FIGURE_STATE_JS, fid)
+    page.evaluate(CAMERA_MOVED_JS, [fid, before["eye"], False, WAIT_MS])
+    turned = page.evaluate(FIGURE_STATE_JS, [fid, ["eye"]])
     if np.allclose(turned["eye"], before["eye"], atol=1e-3):
         problems.append(f"{where}: dragging did not turn the figure (eye {turned['eye']})")
     # scroll to zoom: the camera's distance changes
     page.mouse.wheel(0, -400)
-    page.wait_for_timeout(600)
-    zoomed = page.evaluate(FIGURE_STATE_JS, fid)
+    page.evaluate(CAMERA_MOVED_JS, [fid, turned["eye"], True, WAIT_MS])
+    zoomed = page.evaluate(FIGURE_STATE_JS, [fid, ["eye", "data"]])
     if np.isclose(np.linalg.norm(zoomed["eye"]), np.linalg.norm(turned["eye"]), rtol=1e-3):
         problems.append(f"{where}: scrolling did not zoom (eye {zoomed['eye']})")
 
@@ -283,19 +352,18 @@ def check_figure(page: object, rel: str, name: str) -> list[str]:
     rail = page.locator(f"#{fid} .slider-rail-rect").bounding_box()
     target = 0.9 if before["active"] < before["steps"] / 2 else 0.1
     page.mouse.click(rail["x"] + target * rail["width"], rail["y"] + rail["height"] / 2)
-    page.wait_for_timeout(600)
-    moved = page.evaluate(FIGURE_STATE_JS, fid)
+    page.evaluate(SLIDER_MOVED_JS, [fid, before["active"], WAIT_MS])
+    moved = page.evaluate(FIGURE_STATE_JS, [fid, ["active", "data"]])
     if moved["active"] == before["active"]:
         problems.append(f"{where}: the slider did not move (step {moved['active']})")
     elif moved["data"] == zoomed["data"]:
         problems.append(f"{where}: the slider moved but the figure's data did not change")
     else:
-        step = moved["spec"]["frames"][moved["active"]]
+        step = before["spec"]["frames"][moved["active"]]
         for index, trace in zip(step["traces"], step["data"], strict=True):
             shown = np.array(moved["data"][index], dtype=float)
             if not np.allclose(shown, xyz(trace).T, equal_nan=True):
                 problems.append(f"{where}: trace {index} is not the slider's frame")
-    plot.screenshot(path=str(ARTIFACTS / f"{name}-moved.png"))
 
     # printed: the static image instead of the canvas
     page.emulate_media(media="print")
@@ -303,4 +371,16 @@ def check_figure(page: object, rel: str, name: str) -> list[str]:
     page.emulate_media(media="screen")
     if printed["img"] == "none" or printed["plot"] != "none":
         problems.append(f"{where}: printed, the static image does not replace the plot")
+    page.mouse.move(0, 0)  # off the figure: no hover label left on the page
     return problems
+
+
+def drawn_colours(page: object, plot: object, path: Path, timeout: float = 10.0) -> int:
+    """The distinct colours of a screenshot of the plot (saved to `path`), taken again until
+    there are MIN_COLOURS or `timeout` seconds have passed (the scene's first frames)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        colours = distinct_colours(plot.screenshot(path=str(path)))
+        if colours >= MIN_COLOURS or time.monotonic() > deadline:
+            return colours
+        page.wait_for_timeout(200)
