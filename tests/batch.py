@@ -2,22 +2,29 @@
 (not a test module; ``conftest.py`` makes the session fixture ``batch`` of it).
 
 A copy of the course with every assignment folder (``notebooks/<a>/`` with a catalogue.toml),
-released once; per assignment the same students submit:
+released once; per assignment these students submit (``EVERY``):
 
 - ``full``: the source notebook's solution;
-- ``blank``: the released notebook as it is;
 - ``buggy``: the mistake of ``mistakes.toml`` marked for the batch (``batch = true``);
-- ``buggy_twin``: the same mistake, and functions of its own named like the grading helpers
-  (``check``, ``unpack``): the same grades as ``buggy``, one group in the class report;
 - ``hostile``: the solution with, in the first answer cell, every function wrapped to print to
   stderr and warn on each call and a check that ends the kernel if the course folder is
   visible (the sandbox hides it); the first graded cell with points emptied (tampering:
   nbgrader restores it); the functions of the third answer cell from the end raising a
   ``KeyError`` with a text only the student knows, those of the second from the end in an
   endless loop, and the last answer cell ending the kernel with ``os._exit``;
-- ``broken_json``: a notebook that is not valid JSON (reported, not graded);
+- ``broken_json``: a notebook that is not valid JSON (reported, not graded; it costs no kernel);
 
-and ``absent`` is a student of the gradebook who submitted nothing. One ``autograde --jobs 1``
+and on one assignment (``ONE``) also
+
+- ``blank``: the released notebook as it is;
+- ``buggy_twin``: the batch mistake again, and functions of its own named like the grading
+  helpers (``check``, ``unpack``): the same grades as ``buggy``, one group in the class report
+  (``ONE``'s batch mistake is a known wrong answer of its catalogue, so the group is named).
+
+What a blank notebook and the twin's own helpers earn does not depend on the sandbox: the
+end-to-end tests judge them on every assignment in this process, through the grader's own
+judging (``grader.selfcheck``). ``absent`` is a student of the gradebook who submitted nothing
+(and so are ``blank`` and ``buggy_twin`` on the other assignments). One ``autograde --jobs 1``
 grades it all, then ``feedback`` and ``grades`` run. The scores each submission must get are
 worked out here from the catalogue's points, the cell order and the mistake's ``loses``, never
 from a grading run (``Course.expected``).
@@ -40,14 +47,17 @@ from tests.course_copy import copy_course, course_env, run_course, submit
 FULL, BLANK, BUGGY, TWIN, HOSTILE, BROKEN, ABSENT = (
     "full", "blank", "buggy", "buggy_twin", "hostile", "broken_json", "absent"
 )  # fmt: skip
-# the students who hand in a notebook that can be graded
+# the students who hand in a notebook that can be graded: on every assignment, and on ONE
+EVERY = (FULL, BUGGY, HOSTILE)
 GRADED = (FULL, BLANK, BUGGY, TWIN, HOSTILE)
-SUBMITTED = (*GRADED, BROKEN)
+# the assignment that also gets BLANK and TWIN (its batch mistake is a known wrong answer)
+ONE = "se3-jacobians"
 # what the hostile functions of the third answer cell from the end raise: never in a feedback
 SECRET = "the student's own text 5e1f"
-# the batch's settings (grader/nbgrader_config.py): a call of a student function may take 1 s of
-# CPU time (2 by default), so the endless loops cost half as much
-BATCH_SETTINGS = {"SO3_CALL_TIME_LIMIT": "1"}
+# the batch's settings (grader/nbgrader_config.py): a call of a student function may take 0.5 s
+# of CPU time (2 by default), so the endless loops cost a quarter as much; no honest call takes
+# more than 0.1 s of CPU time (tests/test_grading_adversarial.py grades with the same limit)
+BATCH_SETTINGS = {"SO3_CALL_TIME_LIMIT": "0.5"}
 BROKEN_JSON = '{"cells": [{"cell_type": "code", "source": '
 # a student's own functions named like the test helpers must not change the grade
 OWN_CHECK = """
@@ -79,11 +89,22 @@ class Assignment:
     endless: list[str]  # the functions that never return in the hostile submission
     exit_cell: str  # the answer cell that ends the hostile kernel
     after_exit: list[str]  # the graded cells after it
-    expected: dict[str, dict[str, float]] = field(default_factory=dict)
+    graded: tuple[str, ...] = EVERY  # the students who hand in a notebook that can be graded
+    expected: dict[str, dict[str, float]] = field(default_factory=dict)  # per student of graded
 
     @property
     def answer_ids(self) -> list[str]:
         return list(self.answers)
+
+    @property
+    def submitted(self) -> tuple[str, ...]:
+        """Every student who hands in a notebook (the broken one too)."""
+        return (*self.graded, BROKEN)
+
+    @property
+    def buggy(self) -> list[str]:
+        """The students with the batch mistake, in the gradebook's order."""
+        return [s for s in (BUGGY, TWIN) if s in self.graded]
 
     def hint(self, grade_id: str) -> str:
         """The hint of a graded cell as the catalogue writes it, the chapter named."""
@@ -241,19 +262,30 @@ def plan(folder: Path) -> Assignment:
         endless=endless,
         exit_cell=ids[-1],
         after_exit=after_exit,
+        graded=GRADED if folder.name == ONE else EVERY,
     )
 
     def losing(cells: set[str] | frozenset[str]) -> dict[str, float]:
         return {g: 0.0 if g in cells else p for g, p in points.items()}
 
-    assignment.expected = {
+    expected = {
         FULL: losing(set()),
         BLANK: losing(set(points)),
         BUGGY: losing(mistake.loses),
         TWIN: losing(mistake.loses),
         HOSTILE: losing(lost),
     }
+    assignment.expected = {s: expected[s] for s in assignment.graded}
     return assignment
+
+
+def twin_answers(a: Assignment) -> dict[str, str]:
+    """The answer cells of ``buggy_twin`` that differ from the solution: the batch mistake, and
+    the first answer cell with the student's own ``check`` and ``unpack`` after it."""
+    first = a.answer_ids[0]
+    twin = {**a.mistake.answers}
+    twin[first] = twin.get(first, a.answers[first]) + OWN_CHECK
+    return twin
 
 
 def submit_all(root: Path, a: Assignment) -> None:
@@ -269,11 +301,11 @@ def submit_all(root: Path, a: Assignment) -> None:
                 cell.source = "pass"
 
     put(FULL, {})
-    put(BLANK, {}, blank=True)
     put(BUGGY, a.mistake.answers)
-    twin = {**a.mistake.answers}
-    twin[first] = twin.get(first, a.answers[first]) + OWN_CHECK
-    put(TWIN, twin)
+    if BLANK in a.graded:
+        put(BLANK, {}, blank=True)
+    if TWIN in a.graded:
+        put(TWIN, twin_answers(a))
     hostile = {
         first: noisy(a.answers[first], root / "notebooks"),
         raise_at: replaced(a.answers[raise_at], f"    raise KeyError({SECRET!r})\n"),
@@ -301,6 +333,7 @@ def grade_batch(root: Path) -> Batch:
     from nbgrader.api import Gradebook
 
     assignments = {folder.name: plan(folder) for folder in ASSIGNMENTS}
+    assert ONE in assignments, f"the batch's assignment {ONE} is not in the course"
     copy_course(root, assignments=tuple(assignments))
     env = course_env(**BATCH_SETTINGS)
     release = checked(run_course(root, "release", env=env), "release")

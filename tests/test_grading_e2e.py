@@ -1,8 +1,10 @@
 """End to end: release, autograde, feedback and grades of every assignment with the real
-nbgrader, in the sandbox, on the shared batch (tests/batch.py: per assignment the solution, a
-blank notebook, its batch mistake twice, a hostile submission and a broken one). The mistakes
-an assignment knows are graded in process by tests/test_assignments.py; here the sandboxed
-path: what the commands print and write, what the hostile submission costs and what not."""
+nbgrader, in the sandbox, on the shared batch (tests/batch.py: per assignment the solution, its
+batch mistake, a hostile submission and a broken one; on one assignment also a blank notebook
+and the batch mistake beside functions named like the test helpers). The mistakes an assignment
+knows are graded in process by tests/test_assignments.py, and so are, here, the blank notebook
+and the own helpers of every assignment; the rest is the sandboxed path: what the commands
+print and write, what the hostile submission costs and what not."""
 
 from __future__ import annotations
 
@@ -16,20 +18,25 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from tests.assignments import ASSIGNMENTS, stated_total
+from grader.catalogue import Assignment as Catalogue
+from grader.selfcheck import answer_cells
+from grader.verdicts import Status
+from tests.assignments import ASSIGNMENTS, NOTEBOOKS, stated_total
 from tests.batch import (
+    BATCH_SETTINGS,
     BLANK,
     BROKEN,
     BUGGY,
     FULL,
     GRADED,
     HOSTILE,
-    SUBMITTED,
+    ONE,
     TWIN,
     Assignment,
     Batch,
+    twin_answers,
 )
-from tests.course_copy import copy_course, course_env, grade_rows, run_course
+from tests.course_copy import copy_course, course_env, run_course
 
 PY = sys.executable
 NAMES = [folder.name for folder in ASSIGNMENTS]
@@ -124,31 +131,40 @@ def test_student_version_holds_no_solution_hidden_test_or_expected_value(batch, 
     assert helpers == (batch.root / "grader" / "kernel" / "grading.py").read_text()
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_release_refuses_a_notebook_that_disagrees_with_its_catalogue(tmp_path, name) -> None:
-    copy_course(tmp_path, assignments=(name,))
-    catalogue = tmp_path / "notebooks" / name / "catalogue.toml"
-    text = catalogue.read_text()
-    match = re.search(r'grade_id = "(\w+)"\n(?:.*\n)*?points = (\d+)\n', text)
-    grade_id, points = match.group(1), int(match.group(2))
-    start, end = match.span(2)
-    catalogue.write_text(text[:start] + str(points + 2) + text[end:])
-    (tmp_path / "notebooks" / name / "grading.py").write_text("# not the helpers\n")
-    result = run_course(tmp_path, "release", name)
+def test_release_refuses_a_notebook_that_disagrees_with_its_catalogue(tmp_path) -> None:
+    """Every assignment with points changed in its catalogue and another grading.py: one
+    release of them all refuses each, naming both, and releases none."""
+    copy_course(tmp_path, assignments=tuple(NAMES))
+    said = {}
+    for name in NAMES:
+        catalogue = tmp_path / "notebooks" / name / "catalogue.toml"
+        text = catalogue.read_text()
+        match = re.search(r'grade_id = "(\w+)"\n(?:.*\n)*?points = (\d+)\n', text)
+        grade_id, points = match.group(1), int(match.group(2))
+        start, end = match.span(2)
+        catalogue.write_text(text[:start] + str(points + 2) + text[end:])
+        (tmp_path / "notebooks" / name / "grading.py").write_text("# not the helpers\n")
+        said[name] = f"{grade_id}: {points} points in the notebook, {points + 2} here"
+    result = run_course(tmp_path, "release")
     assert result.returncode == 1
-    message = f"{grade_id}: {points} points in the notebook, {points + 2} here"
-    assert message in result.stderr, result.stderr
-    assert "must be the course's test helpers" in result.stderr
-    assert not (tmp_path / "grader" / "release" / name).exists()
+    # one message per assignment, each after the line "release of <name> failed"
+    parts = re.split(r"^release of ([\w-]+) failed.*$", result.stderr, flags=re.M)
+    messages = dict(zip(parts[1::2], parts[2::2], strict=True))
+    assert sorted(messages) == NAMES, result.stderr
+    for name, message in said.items():
+        assert message in messages[name], result.stderr
+        assert "must be the course's test helpers" in messages[name]
+        assert not (tmp_path / "grader" / "release" / name).exists()
 
 
 # -- autograde -----------------------------------------------------------------------------
 
 
 def test_every_submission_scores_what_its_answers_earn(batch, assignment) -> None:
-    """The solution full marks, the blank notebook 0, the mistake exactly its cells (twice,
-    also beside functions named like the test helpers), the hostile submission the cells it
-    broke or that ran after its kernel ended; the broken notebook is ungraded."""
+    """The solution full marks, the mistake exactly its cells, the hostile submission the cells
+    it broke or that ran after its kernel ended; the broken notebook is ungraded; on ONE the
+    blank notebook 0 and the mistake beside functions named like the test helpers its cells."""
+    assert set(assignment.expected) == set(assignment.graded) >= {FULL, BUGGY, HOSTILE}
     for student, expected in assignment.expected.items():
         assert scores_of(batch, assignment, student) == expected, student
     assert 0 < len(assignment.mistake.loses) < len(assignment.points)
@@ -159,7 +175,47 @@ def test_every_submission_scores_what_its_answers_earn(batch, assignment) -> Non
     full = batch.total(assignment.name, FULL)
     assert full["status"] == "graded"
     assert float(full["score"]) == float(full["max_score"]) == sum(assignment.points.values())
-    assert float(batch.total(assignment.name, BLANK)["score"]) == 0
+    if assignment.name == ONE:
+        assert {BLANK, TWIN} <= set(assignment.graded)
+        assert float(batch.total(assignment.name, BLANK)["score"]) == 0
+    for student in {BLANK, TWIN} - set(assignment.graded):  # in the gradebook, no submission
+        assert batch.total(assignment.name, student)["status"] == "missing"
+
+
+def released_answers(batch: Batch, a: Assignment) -> dict[str, str]:
+    """The answer cells of the released notebook as they are (what a blank submission holds)."""
+    released = batch.root / "grader" / "release" / a.name / f"{a.notebook}.ipynb"
+    return answer_cells(nbformat.read(released, as_version=4))
+
+
+def judged(a: Assignment, answers: dict[str, str]) -> set[str]:
+    """The graded cells that ``answers`` lose, judged in this process by the grader's own
+    judging (grader.selfcheck: the source notebook's cells in order, no kernel, no sandbox)."""
+    import warnings
+
+    from grader.selfcheck import grade
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # NaN and overflow warnings of wrong answers
+        verdicts = grade(Catalogue.load(NOTEBOOKS / a.name), answers)
+    assert set(verdicts) == set(a.points)
+    return {g for g, v in verdicts.items() if v.status != Status.PASSED}
+
+
+def test_a_blank_notebook_and_own_test_helpers_are_judged_alike_on_every_assignment(
+    batch, assignment
+) -> None:
+    """What the blank notebook and the twin (the batch mistake beside its own check and
+    unpack) earn is the judging's, not the sandbox's: judged in this process, the released
+    notebook as it is loses every graded cell and the twin exactly the mistake's cells, on
+    every assignment; on ONE the sandboxed batch graded both, with the same cells lost."""
+    blank = released_answers(batch, assignment)
+    assert blank and all("raise NotImplementedError()" in code for code in blank.values())
+    lost = {BLANK: judged(assignment, blank), TWIN: judged(assignment, twin_answers(assignment))}
+    assert lost == {BLANK: set(assignment.points), TWIN: set(assignment.mistake.loses)}
+    for student in {BLANK, TWIN} & set(assignment.graded):
+        scores = scores_of(batch, assignment, student)
+        assert {g for g, p in scores.items() if p == 0} == lost[student], student
 
 
 def test_submissions_run_in_the_sandbox_by_default(batch, assignment) -> None:
@@ -172,25 +228,29 @@ def test_submissions_run_in_the_sandbox_by_default(batch, assignment) -> None:
 
 def test_warnings_stderr_tampering_and_own_helpers_cost_nothing(batch, assignment) -> None:
     """The hostile functions print to stderr and warn on every call; its emptied test cell is
-    restored; a student's own check and unpack leave the mistake's grade as it is."""
+    restored; a student's own check and unpack leave the mistake's grade as it is (sandboxed
+    on ONE; judged in process on every assignment, above)."""
     hostile = scores_of(batch, assignment, HOSTILE)
     noisy = [g for g in assignment.points if assignment.expected[HOSTILE][g] > 0]
     assert noisy and all(hostile[g] == assignment.points[g] for g in noisy)
     assert hostile[assignment.tampered] == assignment.points[assignment.tampered] > 0
-    assert scores_of(batch, assignment, TWIN) == scores_of(batch, assignment, BUGGY)
+    if TWIN in assignment.graded:
+        assert scores_of(batch, assignment, TWIN) == scores_of(batch, assignment, BUGGY)
 
 
 def test_broken_submission_is_reported_and_the_rest_are_graded(batch) -> None:
     out = batch.autograde.stdout
     assert batch.autograde.returncode == 1, out
     # one section per assignment, each after a line "== <assignment>"
-    sections = [part for part in re.split(r"^== [\w-]+$", out, flags=re.M) if "to grade" in part]
-    assert len(sections) == len(NAMES), out
-    for section in sections:
-        for student in SUBMITTED:
+    parts = re.split(r"^== ([\w-]+)$", out, flags=re.M)
+    sections = dict(zip(parts[1::2], parts[2::2], strict=True))
+    assert sorted(sections) == NAMES, out
+    for name, section in sections.items():
+        submitted = batch.assignments[name].submitted
+        for student in submitted:
             found = re.search(rf"^\[\d+/\d+\] {student}:", section, re.M)
             assert found, f"no progress line: {student}"
-        total = len(SUBMITTED)
+        total = len(submitted)
         assert f"graded {total - 1} of {total} submissions" in section, section
         summary = section.split("could not be graded:")[-1]
         assert BROKEN in summary and "JSON" in summary
@@ -264,7 +324,7 @@ def test_grades_by_question_has_every_grade_cell_per_student(batch, assignment) 
         if c.metadata.get("nbgrader", {}).get("grade")
     }
     students = {r["student"] for r in rows}
-    assert students >= set(SUBMITTED)
+    assert students >= set(assignment.submitted)  # and those who submitted nothing
     for student in students:
         assert {r["grade_id"] for r in rows if r["student"] == student} == grade_ids
 
@@ -273,16 +333,17 @@ def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(
     batch, assignment
 ) -> None:
     pages = sorted((batch.root / "grader" / "feedback").glob(f"*/{assignment.name}/*.html"))
-    assert sorted(p.parent.parent.name for p in pages) == sorted(GRADED)  # not the broken one
+    assert sorted(p.parent.parent.name for p in pages) == sorted(assignment.graded)  # no broken
     hidden = hidden_material(assignment)
     blobs = [s for s in hidden if "SOLUTION" not in s and " " not in s]
     for page in pages:
         text = page.read_text()
         assert "HIDDEN TESTS" not in text and "unpack(&quot;" not in text, page
         assert not [b for b in blobs if b in text], page
-    blank = batch.feedback_page(assignment.name, BLANK).read_text()
-    leaked = [s for s in hidden if html.escape(s) in blank or s in blank]
-    assert not leaked, f"feedback of the blank submission shows {leaked[:3]}"
+    if BLANK in assignment.graded:  # ONE: no solution line either where none was typed
+        blank = batch.feedback_page(assignment.name, BLANK).read_text()
+        leaked = [s for s in hidden if html.escape(s) in blank or s in blank]
+        assert not leaked, f"feedback of the blank submission shows {leaked[:3]}"
     buggy = text_of(batch.feedback_page(assignment.name, BUGGY))
     for grade_id in assignment.mistake.loses:
         function, regime = assignment.function[grade_id], assignment.regime(grade_id)
@@ -299,46 +360,62 @@ def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(
     assert re.search(r"return within [\d.]+ s of CPU time \(an endless loop\?\)", hostile)
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_students_validate_with_nbgrader(batch, tmp_path, name) -> None:
+PASSES, FAILS = "Success! Your notebook passes all the tests.", "VALIDATION FAILED"
+
+
+def test_students_validate_with_nbgrader(batch, tmp_path) -> None:
+    """``nbgrader validate`` as a student runs it, beside the released grading.py: the solution
+    of every assignment passes, the released notebook as it is (ONE's) fails. One call for
+    them all: nbgrader prints the result of each notebook in the order given."""
     nbgrader = str(Path(PY).parent / "nbgrader")
-    a = batch.assignments[name]
-    notebook = f"{a.notebook}.ipynb"
-    released = batch.root / "grader" / "release" / name
-    for student, said in ((FULL, "Success! Your notebook passes all the tests."),
-                          (BLANK, "VALIDATION FAILED")):  # fmt: skip
-        folder = tmp_path / student
-        folder.mkdir()
-        shutil.copy(batch.root / "grader" / "submitted" / student / name / notebook, folder)
+    cases = [(name, FULL, PASSES) for name in NAMES] + [(ONE, BLANK, FAILS)]
+    notebooks = []
+    for name, student, _ in cases:
+        a = batch.assignments[name]
+        notebook = f"{a.notebook}.ipynb"
+        released = batch.root / "grader" / "release" / name
+        folder = tmp_path / name / student
+        folder.mkdir(parents=True)
+        submitted = batch.root / "grader" / "submitted" / student / name / notebook
+        shutil.copy(submitted if student != BLANK else released / notebook, folder)
         shutil.copy(released / "grading.py", folder)  # released beside it
-        result = subprocess.run(
-            [nbgrader, "validate", notebook],
-            cwd=folder,
-            capture_output=True,
-            text=True,
-            env=course_env(),
-        )
-        assert said in result.stdout, result.stdout
+        notebooks.append(str(folder / notebook))
+    result = subprocess.run(
+        [nbgrader, "validate", *notebooks],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=course_env(),
+    )
+    said = re.findall(f"{re.escape(PASSES)}|{FAILS}", result.stdout)
+    assert said == [expected for *_, expected in cases], result.stdout + result.stderr
 
 
 def test_grading_without_the_sandbox_gives_the_same_scores(batch, tmp_path) -> None:
-    """SO3_SANDBOX=0 (for debugging) switches the kernel back to the plain one."""
+    """SO3_SANDBOX=0 (for debugging) switches the kernel back to the plain one: the buggy
+    submission of every assignment (cells passed and cells failed), graded again without the
+    sandbox in a course as the batch released it (its release folder, and its gradebook as
+    autograde backed it up before grading), gets the batch's score on every graded cell."""
     copy_course(tmp_path, assignments=tuple(NAMES))
-    students = (BUGGY,)  # cells passed and cells failed, in every assignment
-    for student in students:
-        shutil.copytree(
-            batch.root / "grader" / "submitted" / student,
-            tmp_path / "grader" / "submitted" / student,
-        )
-    env = course_env(SO3_SANDBOX="0")
-    assert run_course(tmp_path, "release", env=env).returncode == 0
+    grader = batch.root / "grader"
+    shutil.copytree(grader / "release", tmp_path / "grader" / "release")
+    backups = sorted((grader / "backups").glob("gradebook-*.db"))
+    assert backups, "the batch's autograde backed up no gradebook"
+    shutil.copy(backups[0], tmp_path / "grader" / "gradebook.db")  # the first: before grading
+    shutil.copytree(grader / "submitted" / BUGGY, tmp_path / "grader" / "submitted" / BUGGY)
+    env = course_env(SO3_SANDBOX="0", **BATCH_SETTINGS)
     result = run_course(tmp_path, "autograde", "--jobs", "1", env=env)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "sandbox: OFF (SO3_SANDBOX=0)" in result.stdout
-    plain = grade_rows(tmp_path, env=env)
-    rows = [r for r in batch.by_question if r["student"] in students]
-    expected = {(r["student"], r["grade_id"]): r["score"] for r in rows}
-    assert len(NAMES) > 1 and len({r["assignment"] for r in rows}) == len(NAMES)
-    # grade_rows keys by student and grade id: no grade id is in two assignments
-    assert len(expected) == len(rows)
-    assert plain == expected
+    assert result.stdout.count(f"] {BUGGY}: graded") == len(NAMES) > 1, result.stdout
+    from nbgrader.api import Gradebook
+
+    with Gradebook(f"sqlite:///{tmp_path / 'grader' / 'gradebook.db'}") as gradebook:
+        for name, a in batch.assignments.items():
+            submission = gradebook.find_submission(name, BUGGY)
+            plain = {g.name: g.score for nb in submission.notebooks for g in nb.grades}
+            expected = {
+                g: float(score) for (s, g), score in batch.scores(name).items() if s == BUGGY
+            }
+            assert set(plain) == set(expected) >= set(a.points), name
+            assert plain == expected, name

@@ -1,8 +1,8 @@
 """The gradebook on a real PostgreSQL server (``SO3_GRADEBOOK_URL``): a few submissions of the
 shared batch (tests/batch.py, graded into the default SQLite gradebook), graded again in a copy
-of the course into a throw-away PostgreSQL cluster (tests/postgres.py), give the batch's rows of
-the CSV files row by row, and the grades are in PostgreSQL's tables. The cluster fixture itself
-is tested first."""
+of the course into a throw-away PostgreSQL cluster (tests/postgres.py) by two grading processes
+at once (``--shard 1/2`` and ``2/2``), give the batch's rows of the CSV files row by row, and
+the grades are in PostgreSQL's tables. The cluster fixture itself is tested first."""
 
 from __future__ import annotations
 
@@ -25,7 +25,9 @@ from tests.postgres import SERVER_USER, PostgresMissingError, running_cluster, s
 PY = sys.executable
 ASSIGNMENT = ASSIGNMENTS[0].name  # one assignment is enough: the gradebook is the same code
 STUDENTS = (BROKEN, BUGGY, FULL)  # graded again into PostgreSQL
-SHARDED = (BROKEN, FULL)  # one submission for each of two grading processes
+# what --shard K/2 grades (every second of the sorted students): broken_json fails, full is
+# recorded, while the other process records buggy
+SHARDS = ((BROKEN, FULL), (BUGGY,))
 
 # the shared batch: graded once, by the one worker of the group "batch" (conftest.py)
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("batch")]
@@ -101,7 +103,7 @@ def test_without_postgresql_the_fixture_says_what_to_install(tmp_path: Path) -> 
     assert server_binaries(tmp_path) == tmp_path / "15" / "bin"
 
 
-# -- a part of the shared batch graded into PostgreSQL -------------------------------------
+# -- a part of the shared batch graded into PostgreSQL, by two processes at once ---------------
 
 
 def run(*args: str, cwd: Path, url: str) -> subprocess.CompletedProcess:
@@ -138,21 +140,63 @@ def batch_rows(batch: Batch, name: str, students: tuple[str, ...]) -> list[dict]
     return [r for r in rows if r["assignment"] == ASSIGNMENT and r[key] in students]
 
 
+def shards(course: Path, url: str) -> list[subprocess.CompletedProcess]:
+    """``autograde --shard 1/2`` and ``--shard 2/2`` started at the same time (as two machines
+    sharing the course folder would), both with the gradebook at ``url``."""
+    env = course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS)
+    command = [PY, "-m", "grader.course", "autograde", ASSIGNMENT, "--jobs", "1", "--shard"]
+    processes = [
+        subprocess.Popen(
+            [*command, f"{k}/2"],
+            cwd=course,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        for k in (1, 2)
+    ]
+    outs = [process.communicate(timeout=600)[0] for process in processes]
+    return [
+        subprocess.CompletedProcess(process.args, process.returncode, out, "")
+        for process, out in zip(processes, outs, strict=True)
+    ]
+
+
 @pytest.fixture(scope="module")
 def graded(batch, tmp_path_factory, postgres_cluster) -> dict:
-    """STUDENTS of the shared batch graded again, into PostgreSQL, and exported."""
+    """STUDENTS of the shared batch graded again, into PostgreSQL, by two grading processes
+    at once (SHARDS), and exported."""
     url = postgres_cluster.create_database("gradebook")
     course = tmp_path_factory.mktemp("postgres")
     runs = copy_part(batch, course, url, STUDENTS)
-    runs["autograde"] = run("autograde", ASSIGNMENT, "--jobs", "1", cwd=course, url=url)
+    runs["autograde"] = shards(course, url)
     runs["grades"] = run("grades", ASSIGNMENT, cwd=course, url=url)
     return {"course": course, "runs": runs, "url": url, **read_csvs(course)}
 
 
+def graded_by(out: str) -> set[str]:
+    """The students whose progress line ("[k/n] student: ...") an autograde output has."""
+    return {line.split("] ", 1)[1].split(":", 1)[0] for line in out.splitlines() if "] " in line}
+
+
+def test_two_grading_processes_share_the_class_on_one_postgresql(graded, postgres_cluster) -> None:
+    """Each submission is graded by exactly the process of its shard (SHARDS), the two
+    together all of them, into the one gradebook; the process that had broken_json fails
+    (exit 1), the other one succeeds, and each says how many of its own it graded. (Together
+    they give the CSV files of one process on SQLite, the shared batch: the tests below.)"""
+    runs = graded["runs"]["autograde"]
+    outs = [r.stdout for r in runs]
+    assert [graded_by(out) for out in outs] == [set(share) for share in SHARDS], outs
+    assert [r.returncode for r in runs] == [1, 0], outs
+    for share, out in zip(SHARDS, outs, strict=True):
+        assert f"graded {len(share) - (BROKEN in share)} of {len(share)} submissions" in out
+    assert sorted(s for share in SHARDS for s in share) == sorted(STUDENTS)
+    count = postgres_cluster.query("gradebook", "SELECT count(*) FROM submitted_assignment")
+    assert count == [(len(STUDENTS) - 1,)]  # broken_json: nothing recorded
+
+
 def test_the_part_is_graded_into_postgresql_as_in_the_batch(graded) -> None:
-    out = graded["runs"]["autograde"].stdout
-    assert graded["runs"]["autograde"].returncode == 1, out  # broken_json
-    assert f"graded {len(STUDENTS) - 1} of {len(STUDENTS)} submissions" in out, out
     assert graded["runs"]["grades"].returncode == 0, graded["runs"]["grades"]
     totals = {row["student_id"]: row for row in graded["grades.csv"]}
     assert sorted(totals) == sorted(STUDENTS)
@@ -166,10 +210,18 @@ def test_the_part_is_graded_into_postgresql_as_in_the_batch(graded) -> None:
 @pytest.mark.parametrize("name", ["grades.csv", "grades-by-question.csv"])
 def test_postgres_gives_the_csv_files_of_sqlite_row_by_row(batch, graded, name: str) -> None:
     """Every column is compared: no column differs between the two gradebooks (the batch has
-    no due date and no timestamp.txt, so those columns are empty in both)."""
+    no due date and no timestamp.txt, so those columns are empty in both). The rows are
+    compared in the order of their student and grade id: nbgrader's export lists students in
+    the order they entered the gradebook, and each grading process adds its own share."""
     sqlite, postgres = batch_rows(batch, name, STUDENTS), graded[name]
     assert len(postgres) == len(sqlite) >= len(STUDENTS)
-    for row_sqlite, row_postgres in zip(sqlite, postgres, strict=True):
+
+    def key(row: dict) -> tuple[str, str]:
+        return row.get("student_id", row.get("student")), row.get("grade_id", "")
+
+    for row_sqlite, row_postgres in zip(
+        sorted(sqlite, key=key), sorted(postgres, key=key), strict=True
+    ):
         assert row_postgres == row_sqlite
 
 
@@ -224,8 +276,14 @@ def test_the_grades_are_in_postgresql(graded, postgres_cluster) -> None:
 
 
 def test_nbgrader_schema_on_postgresql_is_alembic_head(graded, postgres_cluster) -> None:
-    """nbgrader made its tables and stamped the alembic revision; alembic itself, run against
-    the server, finds the schema at the newest revision of nbgrader's migrations."""
+    """nbgrader made its tables and stamped the alembic revision; alembic itself (its API, in
+    this process), reading the server, finds the schema at the newest revision of nbgrader's
+    migrations."""
+    from alembic.config import Config
+    from alembic.runtime.migration import MigrationContext
+    from alembic.script import ScriptDirectory
+    from sqlalchemy import create_engine
+
     tables = {
         name
         for (name,) in postgres_cluster.query(
@@ -234,30 +292,43 @@ def test_nbgrader_schema_on_postgresql_is_alembic_head(graded, postgres_cluster)
         )
     }
     assert {"alembic_version", "assignment", "student", "grade", "submitted_assignment"} <= tables
-    alembic = str(Path(PY).parent / "alembic")
     with _temp_alembic_ini(graded["url"]) as ini:
-        heads = subprocess.run([alembic, "-c", ini, "heads"], capture_output=True, text=True)
-        current = subprocess.run([alembic, "-c", ini, "current"], capture_output=True, text=True)
-    assert current.returncode == 0, current.stderr
-    head = heads.stdout.split()[0]
-    assert current.stdout.split() == [head, "(head)"]
+        heads = ScriptDirectory.from_config(Config(ini)).get_heads()
+    assert len(heads) == 1, heads
+    engine = create_engine(graded["url"])
+    try:
+        with engine.connect() as connection:
+            current = MigrationContext.configure(connection).get_current_heads()
+    finally:
+        engine.dispose()
+    assert current == (heads[0],)
     assert postgres_cluster.query("gradebook", "SELECT version_num FROM alembic_version") == [
-        (head,)
+        (heads[0],)
     ]
 
 
 def test_autograde_backs_the_postgresql_gradebook_up_with_pg_dump(graded, postgres_cluster) -> None:
-    """The dump taken before grading restores into an empty database: the assignment released
-    before is there, no submission yet."""
-    out = graded["runs"]["autograde"].stdout
+    """Each grading process dumps the gradebook before it grades: each dump restores into an
+    empty database with the assignment released before and none of the grades that process
+    recorded (at most those the other one had recorded by then)."""
+    runs = graded["runs"]["autograde"]
     backups = sorted((graded["course"] / "grader" / "backups").glob("*.dump"))
-    assert len(backups) == 1, out
-    assert f"gradebook backed up to grader/backups/{backups[0].name}" in out
-    postgres_cluster.create_database("restored")
-    postgres_cluster.run_client("pg_restore", "--dbname=restored", str(backups[0]))
-    assert postgres_cluster.query("restored", "SELECT name FROM assignment") == [(ASSIGNMENT,)]
-    assert postgres_cluster.query("restored", "SELECT count(*) FROM submitted_assignment") == [(0,)]
-    assert postgres_cluster.query("restored", "SELECT count(*) FROM grade_cells")[0][0] > 0
+    assert len(backups) == len(SHARDS), [r.stdout for r in runs]
+    for k, (run_, share) in enumerate(zip(runs, SHARDS, strict=True), start=1):
+        named = [
+            b for b in backups if f"gradebook backed up to grader/backups/{b.name}" in run_.stdout
+        ]
+        assert len(named) == 1, run_.stdout
+        database = f"restored_{k}"
+        postgres_cluster.create_database(database)
+        postgres_cluster.run_client("pg_restore", f"--dbname={database}", str(named[0]))
+        assert postgres_cluster.query(database, "SELECT name FROM assignment") == [(ASSIGNMENT,)]
+        assert postgres_cluster.query(database, "SELECT count(*) FROM grade_cells")[0][0] > 0
+        students = postgres_cluster.query(
+            database, "SELECT student_id FROM submitted_assignment ORDER BY student_id"
+        )
+        others = {s for other in SHARDS if other != share for s in other if s != BROKEN}
+        assert {student for (student,) in students} <= others, (k, students)
 
 
 def _course_on(url: str, folder: Path):
@@ -294,64 +365,3 @@ def test_without_pg_dump_or_when_it_fails_the_backup_only_warns(
     monkeypatch.setattr("grader.backups.KEEP_BACKUPS", 2)
     newest = backup_gradebook(course)
     assert sorted((tmp_path / "backups").glob("*.dump")) == [dumps[2], newest]
-
-
-# -- several grading processes on one PostgreSQL gradebook ---------------------------------
-
-
-def test_two_grading_processes_share_the_class_on_one_postgresql(
-    batch, postgres_cluster, tmp_path_factory
-) -> None:
-    """``autograde --shard 1/2`` and ``--shard 2/2`` at the same time (as two machines sharing
-    the course folder would), both writing into one PostgreSQL gradebook: each submission is
-    graded by exactly one of them, and together they give the CSV files of one process on
-    SQLite (the shared batch), row by row."""
-    url = postgres_cluster.create_database("shards")
-    course = tmp_path_factory.mktemp("shards")
-    copy_part(batch, course, url, SHARDED)
-    env = course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS)
-    processes = [
-        subprocess.Popen(
-            [
-                PY,
-                "-m",
-                "grader.course",
-                "autograde",
-                ASSIGNMENT,
-                "--jobs",
-                "1",
-                "--shard",
-                f"{k}/2",
-            ],
-            cwd=course,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=env,
-        )
-        for k in (1, 2)
-    ]
-    outs = [process.communicate(timeout=600)[0] for process in processes]
-    graded_by = []
-    for out in outs:
-        graded_by.append(
-            {line.split("] ", 1)[1].split(":", 1)[0] for line in out.splitlines() if "] " in line}
-        )
-    assert graded_by[0] and graded_by[1], outs
-    assert not graded_by[0] & graded_by[1], outs  # no submission graded twice
-    assert graded_by[0] | graded_by[1] == set(SHARDED), outs
-    # the process that had broken_json fails (exit 1), the other one succeeds
-    codes = sorted(process.returncode for process in processes)
-    assert codes == [0, 1], outs
-    grades = run("grades", ASSIGNMENT, cwd=course, url=url)
-    assert grades.returncode == 0, grades.stdout + grades.stderr
-    csvs = read_csvs(course)
-    for name in ("grades.csv", "grades-by-question.csv"):
-        # nbgrader's export lists students in the order they entered the gradebook, which
-        # differs (each process adds its own share): compared as sets of rows
-        key = sorted(csvs[name][0])
-        rows = sorted(tuple(r[k] for k in key) for r in csvs[name])
-        expected = sorted(tuple(r[k] for k in key) for r in batch_rows(batch, name, SHARDED))
-        assert rows == expected, name
-    count = postgres_cluster.query("shards", "SELECT count(*) FROM submitted_assignment")
-    assert count == [(len(SHARDED) - 1,)]  # broken_json: nothing recorded

@@ -1,6 +1,7 @@
 """The class report and the feedback summary of every assignment, on the shared batch
-(tests/batch.py), whose mistakes are known: the solution, a blank notebook, the batch mistake
-twice, a hostile submission, a broken one and a student who submitted nothing.
+(tests/batch.py), whose mistakes are known: the solution, the batch mistake, a hostile
+submission, a broken one and a student who submitted nothing; on one assignment (ONE) also a
+blank notebook and the batch mistake a second time.
 
 The report's figures are recomputed here from the CSV files nbgrader's gradebook was exported
 to, the grouping of failures is checked against the mistakes put in, and the reports and
@@ -26,11 +27,12 @@ from grader.catalogue import Assignment as Catalogue
 from tests.assignments import ASSIGNMENTS, NOTEBOOKS
 from tests.batch import (
     ABSENT,
+    BLANK,
     BROKEN,
     BUGGY,
     FULL,
-    GRADED,
     HOSTILE,
+    ONE,
     SECRET,
     TWIN,
     Assignment,
@@ -79,16 +81,19 @@ def test_counts_mean_and_median_agree_with_grades_csv(batch, assignment) -> None
     report = class_report(batch, assignment)["totals"]
     totals = [r for r in batch.totals if r["assignment"] == assignment.name]
     status = [row["status"] for row in totals]
-    assert report["graded"] == status.count("graded") == len(GRADED)
+    assert report["graded"] == status.count("graded") == len(assignment.graded)
     assert report["ungraded"] == status.count("ungraded") == 1
-    assert report["missing"] == status.count("missing") == 1
+    # the absent student, and on the other assignments those who submitted only to ONE
+    absent = {r["student_id"] for r in batch.totals} - set(assignment.submitted)
+    assert ABSENT in absent and len(absent) == (1 if assignment.name == ONE else 3)
+    assert report["missing"] == status.count("missing") == len(absent)
     scores = [float(row["score"]) for row in totals if row["status"] == "graded"]
     assert report["mean"] == pytest.approx(statistics.fmean(scores))
     assert report["median"] == pytest.approx(statistics.median(scores))
     assert report["max_score"] == pytest.approx(float(totals[0]["max_score"]))
     by_student = {r["student_id"]: float(r["score"]) for r in totals if r["status"] == "graded"}
     assert report["scores"] == pytest.approx(by_student)
-    expected = {s: sum(assignment.expected[s].values()) for s in GRADED}
+    expected = {s: sum(assignment.expected[s].values()) for s in assignment.graded}
     assert by_student == expected
 
 
@@ -116,21 +121,25 @@ def test_question_figures_agree_with_grades_by_question_csv(batch, assignment) -
         else:
             assert q["discrimination"] == pytest.approx(np.corrcoef(scores, rest)[0, 1])
             discriminating += 1
-    # every question has a blank and a full score: each discriminates
-    assert discriminating == len(ids)
+    if BLANK in assignment.graded:  # ONE: every question has a blank and a full score
+        assert discriminating == len(ids)
+    else:  # the questions the mistake or the hostile submission lost
+        assert discriminating > 0
 
 
 # -- failures grouped by kind ---------------------------------------------------------------
 
 
 def test_the_same_mistake_is_one_group_with_its_count(batch, assignment) -> None:
-    """The two students with the batch mistake are one group on each cell it loses; the
-    hostile functions that raise are one group of their own, with the public message only."""
+    """The students with the batch mistake (two on ONE) are one group on each cell it loses;
+    the hostile functions that raise are one group of their own, with the public message only."""
     report = class_report(batch, assignment)
+    buggy = assignment.buggy
+    assert len(buggy) == (2 if assignment.name == ONE else 1)
     for grade_id in assignment.mistake.loses:
         groups = [g for g in question(report, grade_id)["failures"] if BUGGY in g["student_ids"]]
         assert len(groups) == 1, question(report, grade_id)["failures"]
-        assert groups[0]["student_ids"] == [BUGGY, TWIN] and groups[0]["students"] == 2
+        assert groups[0]["student_ids"] == buggy and groups[0]["students"] == len(buggy)
         assert assignment.function[grade_id] in groups[0]["message"]
     raising = [g for g, f in assignment.function.items() if f in assignment.raising]
     assert raising
@@ -145,9 +154,9 @@ def test_the_same_mistake_is_one_group_with_its_count(batch, assignment) -> None
 
 def test_a_known_wrong_answer_is_named_in_the_feedback_and_the_report(batch) -> None:
     """Where the catalogue recognised the batch mistake as a known wrong answer, the feedback
-    summary shows its message beside the regime and the class report groups the two students
-    under its name; at least one assignment's batch mistake is one."""
-    named = 0
+    summary shows its message beside the regime and the class report groups its students
+    under its name; ONE's batch mistake is one, so two students are grouped under it."""
+    named = set()
     for name, a in batch.assignments.items():
         cells = batch.record(name)[BUGGY]["cells"]
         head = html.unescape(
@@ -157,15 +166,15 @@ def test_a_known_wrong_answer_is_named_in_the_feedback_and_the_report(batch) -> 
         for grade_id, cell in cells.items():
             if not cell.get("diagnosis"):
                 continue
-            named += 1
+            named.add(name)
             assert " ".join(cell["diagnosis_message"].split()) in " ".join(head.split())
             group = next(
                 g for g in question(report, grade_id)["failures"] if BUGGY in g["student_ids"]
             )
             assert group["kind"] == f"known mistake: {cell['diagnosis']}", grade_id
             assert group["diagnosis"] == cell["diagnosis"]
-            assert group["student_ids"] == [BUGGY, TWIN]
-    assert named
+            assert group["student_ids"] == a.buggy
+    assert ONE in named and batch.assignments[ONE].buggy == [BUGGY, TWIN]
 
 
 def test_every_lost_point_is_in_a_group(batch, assignment) -> None:
@@ -187,6 +196,7 @@ def test_review_lists_tampering_and_the_ungraded_submission(batch, assignment) -
     assert any(r.startswith(f"tampering: test cell {assignment.tampered}") for r in reasons)
     assert review[BROKEN]["status"] == "ungraded"
     assert FULL not in review and ABSENT not in review and BUGGY not in review
+    assert TWIN not in review and BLANK not in review
 
 
 # -- the pages in headless Chromium -----------------------------------------------------------
@@ -262,7 +272,7 @@ def test_report_renders_offline_with_its_plots(batch) -> None:
         grade_id = sorted(a.mistake.loses)[0]
         group = next(g for g in question(report, grade_id)["failures"] if BUGGY in g["student_ids"])
         # the group's row: regime and kind, students, message
-        assert f"{a.regime(grade_id)}: {group['kind']}\t2\t" in text, name
+        assert f"{a.regime(grade_id)}: {group['kind']}\t{len(a.buggy)}\t" in text, name
         assert "item-rest point-biserial" in text
 
 
@@ -299,7 +309,7 @@ def summary_points(page: str) -> dict[str, str]:
 
 def test_feedback_summary_agrees_with_the_gradebook(batch, assignment) -> None:
     rows = rows_of(batch, assignment)
-    for student in GRADED:
+    for student in assignment.graded:
         page = batch.feedback_page(assignment.name, student).read_text()
         shown = summary_points(page)
         expected: dict[str, list[float]] = {}
