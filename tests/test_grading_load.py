@@ -109,8 +109,12 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
         nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
 
     as_it_is = grade(root)
+    # each in a session of its own, as the sandboxed kernels are: not sharing a scheduling
+    # group (autogroup) with the grading process and its worker
     hogs = [
-        subprocess.Popen([PY, "-c", "while True: pass"], stdin=subprocess.DEVNULL)
+        subprocess.Popen(
+            [PY, "-c", "while True: pass"], stdin=subprocess.DEVNULL, start_new_session=True
+        )
         for _ in range(HOGS)
     ]
     try:  # (the hog computes from its start, while the run imports nbgrader)
