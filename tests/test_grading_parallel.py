@@ -21,6 +21,7 @@ from pathlib import Path
 
 import nbformat
 import pytest
+from nbgrader.api import Gradebook
 
 from grader.catalogue import Assignment
 from tests.course_copy import (
@@ -103,6 +104,18 @@ def interval(root: Path, student: str) -> tuple[float, float]:
     return end - data["seconds"], end
 
 
+def gradebook_scores(root: Path, students: tuple[str, ...]) -> dict[tuple[str, str], float]:
+    """(student, grade id) -> score of ``students``, as the course gradebook holds them."""
+    with Gradebook(f"sqlite:///{root / 'grader' / 'gradebook.db'}") as gradebook:
+        return {
+            (submission.student_id, grade.name): grade.score
+            for submission in gradebook.assignment_submissions(ASSIGNMENT)
+            if submission.student_id in students
+            for notebook in submission.notebooks
+            for grade in notebook.grades
+        }
+
+
 def children_of(pid: int, command: bytes = b"") -> list[int]:
     """The processes whose parent is ``pid`` (and whose command line holds ``command``)."""
     found = []
@@ -157,12 +170,13 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
     alone = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", *honest)
     alone_seconds = time.monotonic() - start
     assert alone.returncode == 0, alone.stdout + alone.stderr
-    rows_alone = grade_rows(tmp)
+    scores_alone = gradebook_scores(tmp, ALONE)
     start = time.monotonic()
     side_by_side = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", "--regrade")
     parallel_seconds = time.monotonic() - start
     assert side_by_side.returncode == 0, side_by_side.stdout + side_by_side.stderr
     rows_parallel = grade_rows(tmp)
+    scores_parallel = gradebook_scores(tmp, ALONE)
     report = json.loads((tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
     intervals = {s: interval(tmp, s) for s in [*HONEST, *HOSTILE]}
     print(f"\none at a time {alone_seconds:.0f} s, two at a time {parallel_seconds:.0f} s")
@@ -171,7 +185,8 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
         "answers": answers,
         "alone": alone,
         "parallel": side_by_side,
-        "rows_alone": rows_alone,
+        "scores_alone": scores_alone,
+        "scores_parallel": scores_parallel,
         "rows_parallel": rows_parallel,
         "report": report,
         "intervals": intervals,
@@ -179,9 +194,9 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 
 def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch) -> None:
-    alone = {k: v for k, v in batch["rows_alone"].items() if k[0] in ALONE}
+    alone = batch["scores_alone"]
     assert {s for s, _ in alone} == set(ALONE)
-    assert {k: v for k, v in batch["rows_parallel"].items() if k[0] in ALONE} == alone
+    assert batch["scores_parallel"] == alone  # score by score, as the gradebook holds them
     # and the grades are the ones the answers deserve (not two runs agreeing on a wrong one):
     # the correct one, two at a time, every point of every graded cell (what one at a time
     # gives the solution: tests/test_grading_e2e.py, the batch graded with --jobs 1), the
@@ -193,7 +208,7 @@ def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch) -> None:
     full = correct
 
     def lost(student: str) -> set[str]:
-        return {g for g, score in of(batch["rows_alone"], student).items() if score != full[g]}
+        return {g for g, score in of(batch["rows_parallel"], student).items() if score != full[g]}
 
     assert lost("d_textbook_log") == {
         "log_so3_tiny",
