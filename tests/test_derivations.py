@@ -48,8 +48,8 @@ MUTATIONS = {
     ),
     "03-rodrigues-from-series.md": (
         "taylor",
-        "sp.series(sp.sin(tau), tau, 0, N + 1)",
-        "sp.series(sp.sinh(tau), tau, 0, N + 1)",
+        "sp.series(sp.sin(tau), tau, 0, 25)",
+        "sp.series(sp.sinh(tau), tau, 0, 25)",
         "the W coefficient is the Taylor polynomial of sinh (agrees up to tau^2 only)",
     ),
     "04-exp-is-a-rotation.md": (
