@@ -62,7 +62,15 @@ debs:
 # BOOK_OUT: where _build/ goes (jupyter-book's --path-output). The timeout is _config.yml's.
 BOOK_OUT   ?= .
 BOOK_CACHE := $(BOOK_OUT)/_build/.jupyter_cache
-BOOK_NOTEBOOKS := $(filter-out %/README.md,$(wildcard book/*.md notebooks/derivations/*.md))
+# They are added, and so executed, in this order; jupyter-cache hands them to the two workers four
+# at a time, so the longest (BOOK_FIRST, by their execution seconds) go first and the rest follow by
+# their number of code cells, the pages without code last: the build does not end with a long
+# notebook running alone. A new page needs no entry here.
+BOOK_FIRST := $(addprefix notebooks/derivations/,09-jacobians-adjoint.md 01-hat-map-and-lemma.md) \
+  book/exercises.md book/calculus.md notebooks/derivations/11-se3-calculus.md \
+  notebooks/derivations/07-twist-exponential.md book/logarithm.md book/lie-groups.md
+BOOK_REST := $(filter-out $(BOOK_FIRST) %/README.md,$(wildcard book/*.md notebooks/derivations/*.md))
+BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(BOOK_REST) | sort -t: -k2,2nr -s | cut -d: -f1)
 
 book: $(STAMP)
 	@mkdir -p $(BOOK_CACHE)
