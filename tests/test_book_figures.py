@@ -219,8 +219,9 @@ async ([id, start, ms]) => {
   const shown = () => {
     const active = gd._fullLayout.sliders[0].active;
     const frame = gd._transitionData._frames[active];
-    return active !== start && frame.traces.every((index, k) => ['x', 'y', 'z'].every(
-      c => same(Array.from(gd.data[index][c] || []), frame.data[k][c] || [])));
+    return active !== start && Boolean(frame) && frame.traces.every(
+      (index, k) => ['x', 'y', 'z'].every(
+        c => same(Array.from(gd.data[index][c] || []), frame.data[k][c] || [])));
   };
   const until = performance.now() + ms;
   let before = false;
