@@ -118,6 +118,7 @@ class Course:
         if self._api is None:
             from nbgrader.apps.api import NbGraderAPI
 
+            alembic_head_in_this_process()
             self._api = NbGraderAPI(coursedir=self.coursedir, config=self.config)
             self._api.log.setLevel(logging.WARNING)
         return self._api
@@ -144,6 +145,7 @@ class Course:
     def gradebook(self) -> Gradebook:
         from nbgrader.api import Gradebook
 
+        alembic_head_in_this_process()
         return Gradebook(self.coursedir.db_url, self.coursedir.course_id)
 
     def engine(self) -> Engine:
@@ -224,6 +226,33 @@ def nbgrader_without_server_extensions() -> None:
     from nbgrader._version import __version__
 
     sys.modules["nbgrader"].__version__ = __version__
+
+
+def alembic_head_in_this_process() -> None:
+    """Make nbgrader learn its gradebook schema's alembic revision here, not from a process.
+
+    A new gradebook gets the head revision of nbgrader's migration scripts, which nbgrader reads
+    from the output of an ``alembic heads`` process (``nbgrader.api.get_alembic_version``):
+    that process imports nbgrader as a whole and its jsonschema compiles the grammars
+    ``grader/__init__.py`` keeps from the course's own processes, several seconds of CPU for
+    each new gradebook. alembic's ``ScriptDirectory`` reads the same scripts' head here."""
+    import nbgrader.api
+
+    if getattr(nbgrader.api.get_alembic_version, "in_this_process", False):
+        return
+
+    def head() -> str:
+        from alembic.config import Config as AlembicConfig
+        from alembic.script import ScriptDirectory
+
+        config = AlembicConfig()
+        config.set_main_option(
+            "script_location", str(Path(nbgrader.api.__file__).parent / "alembic")
+        )
+        return ScriptDirectory.from_config(config).get_current_head()
+
+    head.in_this_process = True  # type: ignore[attr-defined]
+    nbgrader.api.get_alembic_version = head
 
 
 def put_own_scripts_on_path() -> None:

@@ -142,6 +142,36 @@ def test_the_private_template_has_the_courses_schema_version_without_a_subproces
         assert [s.id for s in gb.students] == ["s"]
 
 
+def test_a_new_gradebook_gets_the_alembic_head_of_alembic_heads_without_a_subprocess(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """Course.gradebook() on a new database: the version nbgrader's ``alembic heads`` process
+    prints, found without that process (course.alembic_head_in_this_process)."""
+    import subprocess
+
+    import nbgrader.api
+    from nbgrader.dbutil import _temp_alembic_ini
+
+    from grader.course import Course, alembic_head_in_this_process
+
+    with _temp_alembic_ini(f"sqlite:///{tmp_path / 'unused.db'}") as ini:
+        printed = subprocess.check_output(["alembic", "-c", ini, "heads"], text=True)
+    head = printed.split()[0]
+    assert len(head) == 12 and printed.split()[1] == "(head)", printed
+
+    def no_subprocess(*args, **kwargs):
+        raise AssertionError("a subprocess was run for the alembic head")
+
+    monkeypatch.setattr(nbgrader.api.sp, "check_output", no_subprocess)
+    alembic_head_in_this_process()
+    assert nbgrader.api.get_alembic_version() == head
+    course = Course()
+    course.coursedir.db_url = f"sqlite:///{tmp_path / 'gradebook.db'}"
+    course.gradebook().close()
+    with sqlite3.connect(tmp_path / "gradebook.db") as db:
+        assert db.execute("SELECT version_num FROM alembic_version").fetchall() == [(head,)]
+
+
 def test_merge_replaces_the_submission_in_one_transaction_and_keeps_manual_marks(
     one_cell_gradebook: Path, tmp_path: Path
 ) -> None:
