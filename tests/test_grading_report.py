@@ -206,15 +206,14 @@ def open_offline(path: Path, check_js: str, ready_js: str = "") -> tuple[object,
     """Open a file in headless Chromium; every request other than file: and data: is recorded
     and aborted. Once ready_js is true, returns what check_js evaluates to, the requests and
     the visible text."""
-    return open_pages([path], check_js, ready_js)[0]
+    return open_pages([(path, check_js, ready_js)])[0]
 
 
-def open_pages(
-    paths: list[Path], check_js: str, ready_js: str = ""
-) -> list[tuple[object, list[str], str]]:
-    """Open files one after the other in one headless Chromium; every request other than
-    file: and data: is recorded and aborted. Per file, once ready_js is true: what check_js
-    evaluates to, the requests and the visible text."""
+def open_pages(pages: list[tuple[Path, str, str]]) -> list[tuple[object, list[str], str]]:
+    """Open files (path, check_js, ready_js) one after the other in one headless Chromium;
+    every request other than file: and data: is recorded and aborted. Per file, once its
+    ready_js is true (if not empty): what its check_js evaluates to, the requests and the
+    visible text."""
     assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
     found = []
     profile = tempfile.mkdtemp(prefix="report-chromium-")
@@ -233,7 +232,7 @@ def open_pages(
                     else route.abort()
                 ),
             )
-            for path in paths:
+            for path, check_js, ready_js in pages:
                 requests.clear()
                 page = context.new_page()
                 errors: list[str] = []
@@ -260,9 +259,27 @@ def outside(requests: list[str]) -> list[str]:
     return [u for u in requests if urlsplit(u).scheme not in ("file", "data")]
 
 
-def test_report_renders_offline_with_its_plots(batch) -> None:
-    pages = [batch.root / "grader" / "reports" / f"class-{name}.html" for name in NAMES]
-    for name, (images, requests, text) in zip(NAMES, open_pages(pages, IMAGES_JS), strict=True):
+MATH_JS = """() => ({
+    typeset: document.querySelectorAll('mjx-container').length,
+    version: window.MathJax && window.MathJax.version,
+    summary: document.querySelector('#summary') !== null})"""
+MATH_READY_JS = "() => document.querySelectorAll('mjx-container').length > 0"
+
+
+@pytest.fixture(scope="module")
+def rendered(batch) -> dict[str, list[tuple[object, list[str], str]]]:
+    """The class reports (their images) and the buggy student's feedback pages (their math)
+    of every assignment, in one headless Chromium: "report" and "feedback", per assignment."""
+    reports = [
+        (batch.root / "grader" / "reports" / f"class-{name}.html", IMAGES_JS, "") for name in NAMES
+    ]
+    feedback = [(batch.feedback_page(name, BUGGY), MATH_JS, MATH_READY_JS) for name in NAMES]
+    found = open_pages(reports + feedback)
+    return {"report": found[: len(NAMES)], "feedback": found[len(NAMES) :]}
+
+
+def test_report_renders_offline_with_its_plots(batch, rendered) -> None:
+    for name, (images, requests, text) in zip(NAMES, rendered["report"], strict=True):
         a = batch.assignments[name]
         report = class_report(batch, a)
         functions = {q["function"] for q in report["questions"]}
@@ -279,16 +296,8 @@ def test_report_renders_offline_with_its_plots(batch) -> None:
 # -- the feedback -----------------------------------------------------------------------------
 
 
-MATH_JS = """() => ({
-    typeset: document.querySelectorAll('mjx-container').length,
-    version: window.MathJax && window.MathJax.version,
-    summary: document.querySelector('#summary') !== null})"""
-MATH_READY_JS = "() => document.querySelectorAll('mjx-container').length > 0"
-
-
-def test_feedback_renders_offline_with_math_typeset(batch) -> None:
-    pages = [batch.feedback_page(name, BUGGY) for name in NAMES]
-    for found, requests, text in open_pages(pages, MATH_JS, MATH_READY_JS):
+def test_feedback_renders_offline_with_math_typeset(rendered) -> None:
+    for found, requests, text in rendered["feedback"]:
         assert found["summary"]
         assert str(found["version"]).startswith("3.")
         assert found["typeset"] > 0
