@@ -1114,6 +1114,17 @@ def test_public_artefacts_hold_no_solution_hidden_test_or_expected_value(batch) 
 
 # -- reruns and interruptions ---------------------------------------------------------------------
 
+GRADES = """SELECT sa.student_id, bc.name, g.auto_score, g.manual_score, g.extra_credit,
+    g.needs_manual_grade FROM grade g JOIN submitted_notebook sn ON g.notebook_id = sn.id
+    JOIN submitted_assignment sa ON sn.assignment_id = sa.id JOIN base_cell bc ON g.cell_id = bc.id
+    ORDER BY 1, 2"""
+
+
+def gradebook_grades(tmp: Path) -> list[tuple]:
+    """Every grade in the gradebook (student, cell, scores), read here (no command to start)."""
+    with sqlite3.connect(tmp / "grader" / "gradebook.db") as db:
+        return db.execute(GRADES).fetchall()
+
 
 def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grades(batch) -> None:
     """Killed while grading its second student again (one at a time): what the run finished
@@ -1121,6 +1132,8 @@ def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grade
     recorded); a submission graded as it is now is not graded again; grading the hostile one
     again gives its grades again."""
     tmp = batch["tmp"]
+    before = gradebook_grades(tmp)
+    assert {row[0] for row in before} >= {"control", KERNEL_EXIT}
     students = ["--student", "control", "--student", KERNEL_EXIT]
     process = start_course(
         tmp,
@@ -1139,7 +1152,7 @@ def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grade
     assert wait_until(lambda: not host_processes(MARK, str(tmp)), 120), host_processes(
         MARK, str(tmp)
     )
-    assert grade_rows(tmp) == batch["scores"]
+    assert gradebook_grades(tmp) == before  # (the grades command's view: at the end)
     unchanged = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--student", "control")
     assert "0 submission(s) to grade, 1 at a time; 1 already graded" in unchanged.stdout
     again = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--regrade", *students[2:])
