@@ -64,27 +64,28 @@ def test_cluster_runs_unprivileged_on_a_unix_socket_only(postgres_cluster) -> No
         assert server_uid != 0
 
 
-def test_two_clusters_side_by_side_then_removed_even_when_the_test_fails() -> None:
-    """Two clusters at once (as two pytest-xdist workers start them) do not meet; leaving the
-    block with an exception stops both servers and removes both folders."""
-    clusters = []
+def test_two_clusters_side_by_side_then_removed_even_when_the_test_fails(postgres_cluster) -> None:
+    """A second cluster beside the module's (as two pytest-xdist workers start them) does not
+    meet it; leaving its block with an exception stops its server and removes its folder, and
+    the module's goes on."""
+    second = None
     with pytest.raises(RuntimeError, match="the test failed"):
-        with running_cluster() as first, running_cluster() as second:
-            clusters = [first, second]
-            assert first.folder != second.folder
+        with running_cluster() as second:
+            clusters = [postgres_cluster, second]
+            assert postgres_cluster.folder != second.folder
             for number, cluster in enumerate(clusters, start=1):
                 cluster.create_database("same_name")
                 cluster.query("same_name", "CREATE TABLE t (n integer)")
                 cluster.query("same_name", "INSERT INTO t VALUES (%s) RETURNING n", (number,))
-            assert first.query("same_name", "SELECT n FROM t") == [(1,)]
+            assert postgres_cluster.query("same_name", "SELECT n FROM t") == [(1,)]
             assert second.query("same_name", "SELECT n FROM t") == [(2,)]
             pids = [cluster.postmaster_pid() for cluster in clusters]
             assert all(pid is not None and _alive(pid) for pid in pids)
             raise RuntimeError("the test failed")
-    assert len(clusters) == 2
-    for cluster, pid in zip(clusters, pids, strict=True):
-        assert not cluster.folder.exists()
-        assert not _alive(pid)
+    assert second is not None
+    assert not second.folder.exists()
+    assert not _alive(pids[1])
+    assert _alive(pids[0]) and postgres_cluster.query("same_name", "SELECT n FROM t") == [(1,)]
 
 
 def test_without_postgresql_the_fixture_says_what_to_install(tmp_path: Path) -> None:
