@@ -26,21 +26,23 @@ from tests.postgres import Cluster, PostgresMissingError, running_cluster
 SLOW_MODULES = {"test_book.py", "test_derivations.py", "test_sandbox.py"}
 BATCH_GROUP = "batch"  # the xdist group of the modules that read the fixture batch
 # the longest modules (and the batch's group), longest first, as --durations measured them on
-# a fresh clone (2026-12-20, 894 tests: the batch's group, e2e, report and PostgreSQL, about
-# 300 s; the adversarial batch 150 s; the hub in a browser 135 s; the book in Chromium 125 s;
-# its interactive figures 125 s; the exchange 90 s; the parallel module 100 s). A module left
-# out runs after these, so a new one of a minute or more belongs here.
+# a fresh clone (2026-12-20, idle, 896 tests: the batch's group, e2e, report and PostgreSQL,
+# about 185 s; the hub in a browser 130 s; the adversarial batch 120 s; the parallel module
+# 110 s; the book in Chromium 75 s; its interactive figures 65 s; the derivations' false claims
+# 50 s; the exchange 40 s; the sandbox 40 s). A module left out runs after these, so a new one
+# of a minute or more belongs here.
 LONGEST_FIRST = (
     BATCH_GROUP,
-    "test_grading_adversarial.py",
     "test_hub.py",
+    "test_grading_adversarial.py",
+    "test_grading_parallel.py",
     "test_book.py",
     "test_book_figures.py",
-    "test_grading_parallel.py",
-    "test_grading_exchange.py",
     "test_derivations.py",
-    "test_grading_load.py",
+    "test_grading_exchange.py",
     "test_sandbox.py",
+    "test_grading_load.py",
+    "test_assignments_release.py",
     "test_bench_smoke.py",
 )
 

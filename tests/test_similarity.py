@@ -164,35 +164,38 @@ def test_bad_threshold_is_refused() -> None:
     assert MIN_MATCHED > 0
 
 
+# Two students, the second with the first one's code renamed, compared in a process of its own
 PAIRS_OF_ONE_CLASS = """
-import json, sys
-sys.path.insert(0, ".")
-from tests.test_similarity import FOLDERS, disguised, skeleton, solution_answers
-from grader.similarity import similar
-name = sys.argv[1]
-class_ = list(disguised(solution_answers(FOLDERS[name])).values())
-print(json.dumps([p.to_dict() for p in similar(name, class_, skeleton(name))]))
+import json, re, sys
+from pathlib import Path
+from grader.similarity import Answers, similar
+code = Path("solutions/so3.py").read_text().split("\\n\\n\\n")
+cells = {f"c{i}": part for i, part in enumerate(code[1:7])}
+renamed = {c: re.sub(r"\\bR\\b", "rot", part) for c, part in cells.items()}
+class_ = [Answers("ann", cells), Answers("bob", renamed)]
+print(json.dumps([p.to_dict() for p in similar("a", class_, {c: "" for c in cells})]))
 """
 
 
 def test_the_same_class_gets_the_same_pairs_in_every_process() -> None:
     """Python salts its string hashes per process (PYTHONHASHSEED): the scores, matches and
     marked ranges must not depend on it."""
+    import json
     import os
     import subprocess
     import sys
 
-    name = NAMES[0]
     found = []
     for seed in ("1", "2"):
         result = subprocess.run(
-            [sys.executable, "-c", PAIRS_OF_ONE_CLASS, name],
+            [sys.executable, "-c", PAIRS_OF_ONE_CLASS],
             capture_output=True,
             text=True,
             check=True,
-            cwd=FOLDERS[name].parents[1],
+            cwd=FOLDERS[NAMES[0]].parents[1],
             env={**os.environ, "PYTHONHASHSEED": seed},
         )
         found.append(result.stdout)
-    assert found[0] and found[0] != "[]\n"
+    (pair,) = json.loads(found[0])
+    assert pair["students"] == ["ann", "bob"] and len(pair["cells"]) > 1, pair
     assert found[0] == found[1]
