@@ -32,7 +32,7 @@ from grader.autograde import (
     recover,
     shard_of,
 )
-from grader.course import engine_for, parse_shard
+from grader.course import alembic_head_in_this_process, engine_for, parse_shard
 
 COURSE = "test-course"
 # nbgrader's own add_submission warns about its ORM session; not ours to fix
@@ -72,9 +72,9 @@ def test_the_shards_split_the_class_into_disjoint_shares(students: list[str], n:
 @pytest.fixture(scope="module")
 def one_cell_gradebook(tmp_path_factory) -> Path:
     """An SQLite gradebook with assignment a (notebook nb, grade cells g1 of 2 points and g2 of
-    1) and student s, made once by nbgrader (a new gradebook costs nbgrader an ``alembic``
-    process) and copied by the tests."""
+    1) and student s, made once by nbgrader and copied by the tests."""
     path = tmp_path_factory.mktemp("gradebook") / "one-cell.db"
+    alembic_head_in_this_process()  # nbgrader's schema version without its alembic process
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
         with Gradebook(f"sqlite:///{path}", COURSE) as gb:
@@ -142,22 +142,25 @@ def test_the_private_template_has_the_courses_schema_version_without_a_subproces
         assert [s.id for s in gb.students] == ["s"]
 
 
-def test_a_new_gradebook_gets_the_alembic_head_of_alembic_heads_without_a_subprocess(
+def test_a_new_gradebook_gets_the_alembic_head_of_nbgraders_migrations_without_a_subprocess(
     tmp_path: Path, monkeypatch
 ) -> None:
-    """Course.gradebook() on a new database: the version nbgrader's ``alembic heads`` process
-    prints, found without that process (course.alembic_head_in_this_process)."""
-    import subprocess
+    """Course.gradebook() on a new database: the head of nbgrader's migration scripts (the one
+    revision no other revises, read from the scripts' text here; what ``alembic heads``
+    prints), found without nbgrader's ``alembic`` process (course.alembic_head_in_this_process)."""
+    import re
 
     import nbgrader.api
-    from nbgrader.dbutil import _temp_alembic_ini
 
     from grader.course import Course, alembic_head_in_this_process
 
-    with _temp_alembic_ini(f"sqlite:///{tmp_path / 'unused.db'}") as ini:
-        printed = subprocess.check_output(["alembic", "-c", ini, "heads"], text=True)
-    head = printed.split()[0]
-    assert len(head) == 12 and printed.split()[1] == "(head)", printed
+    versions = Path(nbgrader.api.__file__).parent / "alembic" / "versions"
+    revision, revises = set(), set()
+    for script in versions.glob("*.py"):
+        text = script.read_text()
+        revision |= set(re.findall(r"^revision = '(\w+)'", text, re.M))
+        revises |= set(re.findall(r"^down_revision = '(\w+)'", text, re.M))
+    (head,) = revision - revises
 
     def no_subprocess(*args, **kwargs):
         raise AssertionError("a subprocess was run for the alembic head")
