@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from grader import deadlines
-from grader.course import put_own_scripts_on_path
+from grader.course import alembic_head_in_this_process, put_own_scripts_on_path
 
 DUE = datetime(2027, 3, 1, 22, 59, tzinfo=UTC)
 FILE = """
@@ -186,6 +186,7 @@ def test_gradebook_and_nbgrader_export(course_deadlines, tmp_path) -> None:
     from nbgrader.api import Gradebook
     from nbgrader.plugins.export import CsvExportPlugin
 
+    alembic_head_in_this_process()  # nbgrader's schema version without its alembic process
     put_own_scripts_on_path()
     with Gradebook(f"sqlite:///{tmp_path / 'gradebook.db'}") as gb:
         gb.add_assignment("a1")

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from grader import lms
-from grader.course import put_own_scripts_on_path
+from grader.course import alembic_head_in_this_process, put_own_scripts_on_path
 
 ROSTER = """student_id,lms_id,name,section
 alice,10231,Alice Martin,Lab A
@@ -24,6 +24,7 @@ def gradebook(tmp_path_factory):
     graded but not on the roster, dora on the roster without a submission."""
     from nbgrader.api import Gradebook
 
+    alembic_head_in_this_process()  # nbgrader's schema version without its alembic process
     put_own_scripts_on_path()
     folder = tmp_path_factory.mktemp("lms")
     (folder / "roster.csv").write_text(ROSTER)
