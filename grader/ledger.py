@@ -17,6 +17,7 @@ now (``grader/autograde.py`` says why).
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
@@ -272,6 +273,31 @@ class Ledger:
         return self.entries[student]
 
     # -- what the commands read --------------------------------------------------------------
+
+    def apply_deadlines(self, gb) -> int:
+        """The assignment's due date, and each graded submission's extension, time and penalty,
+        into the gradebook ``gb`` (``grades`` and ``feedback`` do it before nbgrader reads
+        it); a warning or an error per student printed (1 if there is an error)."""
+        lates = {s: e.late for s, e in self.entries.items() if e.graded and e.late is not None}
+        due = self.deadlines.due.get(self.assignment)
+        if due is None:
+            return 0  # no due date in grader/deadlines.toml: the gradebook is left as it is
+        deadlines.to_gradebook(gb, self.assignment, due, lates)
+        status = 0
+        for student, late in sorted(lates.items()):
+            if late.error:
+                print(
+                    f"error: {self.assignment}: {late.error}; no late penalty applied",
+                    file=sys.stderr,
+                )
+                status = 1
+            elif late.warning:
+                print(f"warning: {self.assignment}: {late.warning}", file=sys.stderr)
+            if late.penalty:
+                print(
+                    f"{student}: {self.assignment}: {late.words()}, {late.penalty:g} point(s) off"
+                )
+        return status
 
     def score(self, student: str) -> float:
         """The raw score: the sum of the student's grades, before any late penalty."""

@@ -5,7 +5,7 @@ MathJax copied beside it."""
 
 from __future__ import annotations
 
-from grader.commands import apply_deadlines, last_error
+from grader.commands import last_error
 from grader.course import Course
 from grader.feedback import copy_mathjax
 from grader.ledger import Ledger
@@ -52,7 +52,7 @@ def run(course: Course, assignment: str, ledger: Ledger | None = None) -> int:
         students = []
     if students:  # the penalties into the gradebook (nbgrader's line), the lateness in words
         with course.gradebook() as gb:
-            apply_deadlines(gb, ledger)
+            ledger.apply_deadlines(gb)
         course.config.FeedbackSummary.lateness = lateness(ledger, students)
     failed = []
     for student in students:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from grader.commands import apply_deadlines, report
+from grader.commands import report
 from grader.course import Course
 from grader.ledger import Ledger
 from grader.verdicts import Status
@@ -58,7 +58,7 @@ def run(course: Course, assignment: str | None) -> int:
     status = 0
     with course.gradebook() as gb:
         for ledger in ledgers.values():
-            status |= apply_deadlines(gb, ledger)
+            status |= ledger.apply_deadlines(gb)
         exporter = CsvExportPlugin(config=course.config)
         exporter.to = str(totals)
         if assignment:
