@@ -177,25 +177,36 @@ print(json.dumps([p.to_dict() for p in similar("a", class_, {c: "" for c in cell
 """
 
 
-def test_the_same_class_gets_the_same_pairs_in_every_process() -> None:
+def test_the_same_class_gets_the_same_pairs_in_every_process(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """Python salts its string hashes per process (PYTHONHASHSEED): the scores, matches and
-    marked ranges must not depend on it."""
+    marked ranges must not depend on it. This process's pairs against those of a process with
+    another hash seed than this one's."""
+    import contextlib
+    import io
     import json
     import os
     import subprocess
     import sys
 
-    found = []
-    for seed in ("1", "2"):
-        result = subprocess.run(
-            [sys.executable, "-c", PAIRS_OF_ONE_CLASS],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=FOLDERS[NAMES[0]].parents[1],
-            env={**os.environ, "PYTHONHASHSEED": seed},
-        )
-        found.append(result.stdout)
+    here = os.environ.get("PYTHONHASHSEED", "random")
+    other = "2" if here == "1" else "1"
+    folder = FOLDERS[NAMES[0]].parents[1]
+    result = subprocess.run(
+        [sys.executable, "-c", PAIRS_OF_ONE_CLASS],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=folder,
+        env={**os.environ, "PYTHONHASHSEED": other},
+    )
+    monkeypatch.chdir(folder)
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        exec(PAIRS_OF_ONE_CLASS, {})
+    found = [result.stdout, printed.getvalue()]
+    assert here != other and sys.flags.hash_randomization, (here, other)
     (pair,) = json.loads(found[0])
     assert pair["students"] == ["ann", "bob"] and len(pair["cells"]) > 1, pair
     assert found[0] == found[1]
