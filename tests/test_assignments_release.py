@@ -93,22 +93,34 @@ def test_the_student_version_holds_no_solution_hidden_test_or_instructor_file(
 
 
 def test_a_changed_catalogue_is_refused_by_release_and_its_student_version_by_autograde(
-    course, folder, tmp_path
+    course, tmp_path
 ) -> None:
+    """Every assignment's catalogue gives its first test 5 more points than the released
+    notebook: one release of them all refuses each, naming the test and both counts, and one
+    autograde of them all refuses each stale student version."""
     root = tmp_path / "course"
     shutil.copytree(course, root, ignore=shutil.ignore_patterns("__pycache__"))
-    catalogue = root / "notebooks" / folder.name / "catalogue.toml"
-    test = Assignment.load(folder).tests[0]
-    text = catalogue.read_text()
-    entry = f'grade_id = "{test.grade_id}"'
-    head, rest = text.split(entry, 1)
-    changed = rest.replace(f"points = {test.points:g}\n", f"points = {test.points + 5:g}\n", 1)
-    assert changed != rest
-    catalogue.write_text(head + entry + changed)
-    result = run_course(root, "release", folder.name)
+    stated = {}
+    for folder in ASSIGNMENTS:
+        catalogue = root / "notebooks" / folder.name / "catalogue.toml"
+        test = Assignment.load(folder).tests[0]
+        text = catalogue.read_text()
+        entry = f'grade_id = "{test.grade_id}"'
+        head, rest = text.split(entry, 1)
+        changed = rest.replace(f"points = {test.points:g}\n", f"points = {test.points + 5:g}\n", 1)
+        assert changed != rest
+        catalogue.write_text(head + entry + changed)
+        stated[folder.name] = (
+            f"{test.grade_id}: {test.points:g} points in the notebook, {test.points + 5:g} here"
+        )
+    result = run_course(root, "release")
     assert result.returncode == 1
-    stated = f"{test.grade_id}: {test.points:g} points in the notebook, {test.points + 5:g} here"
-    assert stated in result.stderr, result.stderr
-    result = run_course(root, "autograde", folder.name)
+    for name, message in stated.items():
+        assert f"release of {name} failed" in result.stderr, result.stderr
+        assert message in result.stderr, result.stderr
+    result = run_course(root, "autograde")
     assert result.returncode == 1
-    assert "release the assignment again" in result.stderr, result.stdout + result.stderr
+    for name in stated:
+        refusal = f"the student version of {name} does not match its catalogue.toml"
+        assert refusal in result.stderr, result.stdout + result.stderr
+        assert "release the assignment again" in result.stderr
