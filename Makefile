@@ -64,20 +64,28 @@ BOOK_OUT   ?= .
 BOOK_CACHE := $(BOOK_OUT)/_build/.jupyter_cache
 # They are added, and so executed, in this order; jupyter-cache hands them to the two workers four
 # at a time, so the longest (BOOK_FIRST, by their execution seconds) go first and the rest follow by
-# their number of code cells, the pages without code last: the build does not end with a long
-# notebook running alone. A new page needs no entry here.
+# their number of code cells: the build does not end with a long notebook running alone. A page
+# without a code cell is left out (there is nothing to execute; book/_ext/cached_notebooks.py
+# starts no kernel for it in the build either). A new page needs no entry here.
 BOOK_FIRST := $(addprefix notebooks/derivations/,09-jacobians-adjoint.md 01-hat-map-and-lemma.md) \
   book/exercises.md book/calculus.md notebooks/derivations/11-se3-calculus.md \
   notebooks/derivations/07-twist-exponential.md book/logarithm.md book/lie-groups.md
 BOOK_REST := $(filter-out $(BOOK_FIRST) %/README.md,$(wildcard book/*.md notebooks/derivations/*.md))
-BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(BOOK_REST) | sort -t: -k2,2nr -s | cut -d: -f1)
+BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(BOOK_REST) | grep -v ':0$$' | sort -t: -k2,2nr -s | cut -d: -f1)
+
+# jcache and jupyter-book import nbformat's validator, hence jsonschema, which compiles the grammars
+# of rfc3987-syntax at import (seconds per process) for two string formats nothing here checks; run
+# with that name taken, as grader/__init__.py does, jsonschema leaves those formats unchecked.
+BOOK_RUN := $(PY) -c "import runpy, sys; sys.modules['rfc3987_syntax'] = None; sys.argv.pop(0); \
+  runpy.run_path(sys.argv[0], run_name='__main__')"
 
 book: $(STAMP)
 	@mkdir -p $(BOOK_CACHE)
-	$(VENV)/bin/jcache notebook --cache-path $(BOOK_CACHE) add --reader myst_nb_md $(BOOK_NOTEBOOKS) >/dev/null
-	-$(VENV)/bin/jcache project --cache-path $(BOOK_CACHE) execute --executor local-parallel \
-	  --timeout 180 --verbosity WARNING
-	$(VENV)/bin/jupyter-book build . --path-output $(BOOK_OUT) $(JB_FLAGS)
+	$(BOOK_RUN) $(VENV)/bin/jcache notebook --cache-path $(BOOK_CACHE) add --reader myst_nb_md \
+	  $(BOOK_NOTEBOOKS) >/dev/null
+	-$(BOOK_RUN) $(VENV)/bin/jcache project --cache-path $(BOOK_CACHE) execute \
+	  --executor local-parallel --timeout 180 --verbosity WARNING
+	$(BOOK_RUN) $(VENV)/bin/jupyter-book build . --path-output $(BOOK_OUT) $(JB_FLAGS)
 
 book-clean:
 	rm -rf _build

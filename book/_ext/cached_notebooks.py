@@ -9,6 +9,10 @@ download. So a rebuild after an edit of a notebook's prose alone (its code uncha
 cache hit) offered a notebook without outputs. This puts the merged cells and metadata back into
 the notebook object the parser holds, so the files written are the executed notebook. A fresh
 build (a cache miss) executes that object in place and is not changed.
+
+A notebook without a code cell (a page of prose) has nothing to execute: it is not looked up in
+the cache and no kernel is started for it (the Makefile leaves such pages out of the cache's
+execution too).
 """
 
 from __future__ import annotations
@@ -20,10 +24,18 @@ from myst_nb.core.execute.cache import NotebookClientCache
 _start_client = NotebookClientCache.start_client
 
 
+def has_code(notebook: Any) -> bool:
+    """Whether ``notebook`` has a code cell (something a kernel would execute)."""
+    return any(cell.get("cell_type") == "code" for cell in notebook.cells)
+
+
 def _start_client_in_place(self: NotebookClientCache) -> None:
     """``NotebookClientCache.start_client``, then the merged notebook's cells and metadata
-    copied into the notebook the client was given (which the parser writes out)."""
+    copied into the notebook the client was given (which the parser writes out); nothing for a
+    notebook without a code cell."""
     given = self._notebook
+    if not has_code(given):
+        return
     _start_client(self)
     merged = self._notebook
     if merged is not given:
