@@ -1,24 +1,27 @@
 """The symbolic derivation notebooks in notebooks/derivations/ (MyST Markdown notebooks).
 
 The notebooks are the derivation entries of ``_toc.yml`` (tests/book_toc.py); each is checked
-for its form. Each notebook is executed top to bottom in a fresh ``python3`` kernel (cwd = the
-notebook folder); every claim in it ends in an ``assert``, so a false claim is a failed cell.
-The mutation tests show that this is so: for each notebook with an entry in ``MUTATIONS``, they
-change one asserted claim into a false one and check that execution then stops with an
-``AssertionError`` in exactly that cell.
+for its form. The book build executes each notebook top to bottom in a fresh ``python3`` kernel
+(cwd = the notebook folder); every claim in it ends in an ``assert``, so a false claim is a failed
+cell. The mutation tests show that this is so: for each notebook with an entry in ``MUTATIONS``,
+they change one asserted claim into a false one and check that execution then stops with an
+``AssertionError`` in exactly that cell, every cell before it having run clean. They run the
+cells up to the false claim in one ``python3`` kernel per test process (cwd = the notebook
+folder), its namespace emptied (``%reset -f``) before each notebook: the imports are paid once.
 """
 
 from __future__ import annotations
 
 import ast
-import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import jupytext
 import nbformat
 import pytest
-from nbclient import NotebookClient
-from nbclient.exceptions import CellExecutionError
+from jupyter_client.blocking import BlockingKernelClient
+from jupyter_client.manager import KernelManager
 
 from tests.book_toc import DERIVATION_FOLDER, read_toc, source_files
 
@@ -112,17 +115,27 @@ def read_notebook(name: str) -> nbformat.NotebookNode:
     return nb
 
 
-def execute(nb: nbformat.NotebookNode) -> float:
-    """Run ``nb`` in place in a fresh python3 kernel; return the wall time in seconds."""
-    client = NotebookClient(
-        nb,
-        timeout=CELL_TIMEOUT,
-        kernel_name="python3",
-        resources={"metadata": {"path": str(NOTEBOOK_DIR)}},
+@pytest.fixture(scope="module")
+def kernel() -> Iterator[BlockingKernelClient]:
+    """A python3 kernel in the notebook folder, for the mutation tests of this process."""
+    manager = KernelManager(kernel_name="python3")
+    manager.start_kernel(cwd=str(NOTEBOOK_DIR))
+    client = manager.client()
+    client.start_channels()
+    try:
+        client.wait_for_ready(timeout=CELL_TIMEOUT)
+        yield client
+    finally:
+        client.stop_channels()
+        manager.shutdown_kernel(now=True)
+
+
+def run_cell(kernel: BlockingKernelClient, source: str) -> dict[str, Any]:
+    """Execute ``source`` in ``kernel``; the content of its reply (``status``, ``ename``, ...)."""
+    reply = kernel.execute_interactive(
+        source, timeout=CELL_TIMEOUT, allow_stdin=False, output_hook=lambda _msg: None
     )
-    start = time.perf_counter()
-    client.execute()
-    return time.perf_counter() - start
+    return reply["content"]
 
 
 def cell_tag(cell: nbformat.NotebookNode) -> str | None:
@@ -186,7 +199,7 @@ def test_notebook_is_well_formed(name: str) -> None:
 
 @pytest.mark.timeout(NOTEBOOK_TIMEOUT)
 @pytest.mark.parametrize("name", [name for name in NOTEBOOKS if name in MUTATIONS])
-def test_false_claim_fails_execution(name: str) -> None:
+def test_false_claim_fails_execution(name: str, kernel: BlockingKernelClient) -> None:
     """The notebook runs clean up to the false claim, and stops there with AssertionError.
 
     The true notebooks themselves are executed once per run, by the book build (`make book`,
@@ -197,15 +210,13 @@ def test_false_claim_fails_execution(name: str) -> None:
     cell = cell_by_tag(nb, tag)
     assert cell.source.count(old) == 1, f"{old!r} must occur once in cell {tag!r}"
     cell.source = cell.source.replace(old, new)
-    position = nb.cells.index(cell)
-    nb.cells = nb.cells[: position + 1]  # the cells after the false claim never run
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    before = code[: code.index(cell)]  # the cells after the false claim never run
 
-    with pytest.raises(CellExecutionError) as failure:
-        execute(nb)
-    assert failure.value.ename == "AssertionError"
-    failed = [
-        cell_tag(c) for c in nb.cells if any(o.output_type == "error" for o in c.get("outputs", []))
-    ]
-    assert failed == [tag]
-    ran = [c for c in nb.cells if c.cell_type == "code"]
-    assert all(c.execution_count is not None for c in ran), "every cell up to the claim ran"
+    assert run_cell(kernel, "%reset -f")["status"] == "ok"  # the previous notebook's names go
+    for earlier in before:
+        reply = run_cell(kernel, earlier.source)
+        assert reply["status"] == "ok", (cell_tag(earlier), reply.get("ename"), reply.get("evalue"))
+    reply = run_cell(kernel, cell.source)
+    assert reply["status"] == "error", f"the false claim in {tag!r} passed"
+    assert reply["ename"] == "AssertionError", (reply["ename"], reply["evalue"])
