@@ -456,10 +456,13 @@ def test_cell_timeout_interrupts_and_the_kernel_goes_on(limited: Kernel) -> None
     assert (out, error) == (f"{LIMITED_ENV['SO3_CALL_TIME_LIMIT']} None\n", None)
 
 
+PORTS = ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")
+
+
 def _write_connection(path: Path, transport: str, ip: str) -> None:
+    """A connection file of its own ports 1 to 5 (a kernel can start with it)."""
     info = {"transport": transport, "ip": ip, "key": "", "signature_scheme": "hmac-sha256"}
-    info.update({name: 1 for name in ("shell_port", "iopub_port", "stdin_port")})
-    info.update({"control_port": 2, "hb_port": 3})
+    info.update({name: port for port, name in enumerate(PORTS, start=1)})
     path.write_text(json.dumps(info))
 
 
@@ -477,11 +480,11 @@ def test_launcher_rejects_tcp_transport(tmp_path: Path) -> None:
     assert "expected 'ipc'" in result.stderr
 
 
-@pytest.mark.parametrize("delay", [0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0, 3.0])
+@pytest.mark.parametrize("delay", [0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0, "running"])
 def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, delay) -> None:
     """SIGTERM (what the launcher gets when the grading process dies) while it sets up, starts
-    or runs the sandbox: it ends, and no process of its sandbox and none of its scratch files
-    are left."""
+    or runs the sandbox (``running``: once the kernel listens on its five sockets): it ends,
+    and no process of its sandbox and none of its scratch files are left."""
     runtime = Path(tempfile.mkdtemp(prefix="sandbox-stop-"))
     work = tmp_path / "submitted" / "alice" / "so3-exp-log"
     work.mkdir(parents=True)
@@ -495,7 +498,11 @@ def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, de
             stderr=subprocess.PIPE,
             text=True,
         )
-        time.sleep(delay)
+        if delay == "running":
+            sockets = [runtime / f"kernel-{port}" for port in range(1, len(PORTS) + 1)]
+            assert wait_until(lambda: all(map(os.path.exists, sockets)), 60)  # the links resolve
+        else:
+            time.sleep(delay)
         launcher.send_signal(signal.SIGTERM)
         launcher.wait(timeout=60)
 
@@ -526,15 +533,12 @@ def test_the_launcher_ends_a_kernel_at_its_wall_clock_limit(tmp_path: Path) -> N
     work.mkdir(parents=True)
     try:
         connection = runtime / "kernel.json"
-        info = {"transport": "ipc", "ip": str(runtime / "kernel"), "key": ""}
-        ports = ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")
-        info.update({name: port for port, name in enumerate(ports, start=1)})
-        connection.write_text(json.dumps({**info, "signature_scheme": "hmac-sha256"}))
+        _write_connection(connection, "ipc", str(runtime / "kernel"))
         started = time.monotonic()
         launcher = subprocess.Popen(
             [sys.executable, str(LAUNCHER), "-f", str(connection)],
             cwd=work,
-            env={**os.environ, "GRADER_SANDBOX_WALL_SECONDS": "3"},
+            env={**os.environ, "GRADER_SANDBOX_WALL_SECONDS": "2"},
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
@@ -542,8 +546,8 @@ def test_the_launcher_ends_a_kernel_at_its_wall_clock_limit(tmp_path: Path) -> N
         _, stderr = launcher.communicate(timeout=120)
         seconds = time.monotonic() - started
         assert launcher.returncode == 128 + signal.SIGKILL, stderr
-        assert 3 <= seconds < 60
-        text = "the kernel ran longer than the sandbox's wall-clock limit (3 s) and was ended"
+        assert 2 <= seconds < 60
+        text = "the kernel ran longer than the sandbox's wall-clock limit (2 s) and was ended"
         assert f"grader sandbox: {text}" in stderr
         status = json.loads((runtime / "kernel.json.sandbox").read_text())
         assert status["findings"] == [{"kind": "sandbox_wall_time", "text": text}]
@@ -568,7 +572,7 @@ print(json.dumps(found))
 """
 # Files of 100 MiB each (under the 128 MiB per-file limit), 4000 MiB in all, spread over every
 # writable place: the writes stop at the scratch's size.
-FILL_BYTES = """import errno, os, time
+FILL_BYTES = """import errno, os
 places = [".", "/tmp", "/dev/shm", {ipc!r}]
 block = memoryview(b"\\1" * (100 * 2**20))
 written, made, failure = 0, [], "none"
@@ -586,12 +590,11 @@ try:
             os.close(fd)
 except OSError as error:
     failure = errno.errorcode[error.errno]
-time.sleep(1)  # the launcher looks at the scratch every 0.25 s
 print(written, failure, len(made))
 """
 # The big files go; then empty files until the number of files is refused, in the working folder
 # and, once it is refused there, in /tmp.
-FILL_FILES = """import errno, os, time
+FILL_FILES = """import errno, os
 for name in os.listdir("."):
     if name.startswith("fill-"):
         os.remove(name)
@@ -612,7 +615,6 @@ try:
     elsewhere = "allowed"
 except OSError as error:
     elsewhere = errno.errorcode[error.errno]
-time.sleep(1)
 print(made, failure, elsewhere)
 """
 LOUD_STDERR = """import os, sys
@@ -664,8 +666,16 @@ def test_the_scratch_bounds_what_the_kernel_writes_in_all(
             assert (fstype, source) == ("tmpfs", "grader-sandbox")
             assert {"size=524288k", "nr_inodes=10000"} <= set(options.split(","))
 
+        def found() -> set[str]:
+            try:
+                return {f["kind"] for f in json.loads(status_file.read_text())["findings"]}
+            except (OSError, ValueError):
+                return set()
+
         out, error = session.run(FILL_BYTES.format(ipc=ipc))
         assert error is None, out
+        # The launcher looks at the scratch every 0.25 s: while the files are there.
+        assert wait_until(lambda: "sandbox_disk_bytes" in found())
         written, failure, made = out.split()
         assert failure == "ENOSPC"
         assert 500 * 2**20 < int(written) <= 512 * 2**20 and int(made) == 6
@@ -679,6 +689,7 @@ def test_the_scratch_bounds_what_the_kernel_writes_in_all(
         made, failure, elsewhere = out.splitlines()[-1].split()
         assert (failure, elsewhere) == ("ENOSPC", "ENOSPC")
         assert 9_900 < int(made) < 10_000
+        assert wait_until(lambda: "sandbox_disk_files" in found())
 
         out, error = session.run(LOUD_STDERR)
         assert (out, error) == ("alive\n", None)
@@ -890,6 +901,7 @@ def test_seccomp_filter_compiles_only_with_python3_seccomp() -> None:
 UNPRIVILEGED_DRIVER = """import os, socket, sys
 from pathlib import Path
 sys.path.insert(0, {repo!r})
+import grader  # before nbformat: jsonschema without the grammars (grader/__init__.py)
 from tests.test_sandbox import CONFIG_FILE, Kernel
 from traitlets.config.loader import PyFileConfigLoader
 
@@ -1143,11 +1155,11 @@ def test_startup_file_blocks_sympy_and_mpmath_matrix_functions(limited: Kernel) 
     the matrix algebra of the exercise's part 4 still works."""
     out, error = limited.first  # its first cell
     assert error is None, out
-    # Only IPython's own names, its own __doc__, no __file__; SymPy and mpmath were imported
-    # by the startup file, before the first cell.
+    # Only IPython's own names, its own __doc__, no __file__; SymPy and mpmath are not imported
+    # (a kernel that never imports them does not pay for them): the probe imports them later.
     assert out.splitlines() == [
         "[]",
-        "Automatically created module for IPython interactive environment False [True, True]",
+        "Automatically created module for IPython interactive environment False [False, False]",
     ]
     out, error = limited.run(STARTUP_PROBE)
     assert error is None, out
@@ -1212,6 +1224,108 @@ def test_the_shortcut_checks_of_the_helpers_still_fail_blocked_routines(kernel: 
     assert error == "RuntimeError"
 
 
+# A fresh import of SymPy or mpmath in the shared kernel: what it imported of them is forgotten.
+FORGET = """import sys
+for name in [m for m in sys.modules if m.partition(".")[0] in ("sympy", "mpmath")]:
+    del sys.modules[name]
+"""
+# Which of the two libraries are imported, and what their blocked routines do now.
+BLOCK_PROBE = """def _block_probe():
+    import sys
+    def said(call):
+        try:
+            call()
+        except RuntimeError as error:
+            return str(error).split(" is not available while grading")[0]
+        return "WORKS"
+    loaded = [m for m in ("mpmath", "sympy") if m in sys.modules]
+    found = []
+    if "mpmath" in loaded:
+        mpmath = sys.modules["mpmath"]
+        found += [said(lambda: mpmath.expm(mpmath.eye(2))), said(lambda: mpmath.fp.logm([[1]]))]
+    if "sympy" in loaded:
+        sympy = sys.modules["sympy"]
+        found += [said(lambda: sympy.Matrix([[0, 1], [1, 0]]).exp()), said(sympy.Quaternion)]
+    print(loaded, found)
+"""
+MPMATH_BLOCKED = ["mpmath's expm", "mpmath's logm"]
+BOTH_BLOCKED = [*MPMATH_BLOCKED, "SymPy's Matrix.exp", "SymPy's Quaternion"]
+# How a cell may import them first: (the way, whether the kernel forgets them first, the cell,
+# what is imported then, what the blocked routines say).
+LATE_IMPORTS = [
+    ("import mpmath", True, "import mpmath", ["mpmath"], MPMATH_BLOCKED),
+    # after mpmath alone, SymPy (which imports mpmath) in a later cell
+    ("from sympy import", False, "from sympy import Matrix", ["mpmath", "sympy"], BOTH_BLOCKED),
+    (
+        "importlib, then a reload",
+        True,
+        "import importlib\nmpmath = importlib.import_module('mpmath')\nimportlib.reload(mpmath)",
+        ["mpmath"],
+        MPMATH_BLOCKED,
+    ),
+    (
+        "another module, which imports a module of the package",
+        True,
+        "import importlib\nopen('uses_sympy.py', 'w').write('from sympy.matrices.matrixbase "
+        "import MatrixBase\\n')\nimportlib.invalidate_caches()\nimport uses_sympy",
+        ["mpmath", "sympy"],
+        BOTH_BLOCKED,
+    ),
+]
+
+
+def test_sympy_and_mpmath_are_blocked_however_a_later_cell_imports_them(kernel: Kernel) -> None:
+    """The startup file blocks SymPy and mpmath when a cell first imports them, whichever way:
+    an import statement of the package, importlib (and a reload), another module importing one
+    of the package's modules; mpmath alone first, SymPy in a later cell. (Each after the
+    kernel forgot them, so that the import is a fresh one; the first import in a fresh kernel:
+    test_startup_file_blocks_sympy_and_mpmath_matrix_functions.)"""
+    assert kernel.run(BLOCK_PROBE) == ("", None)
+    for way, forget, code, loaded, blocked in LATE_IMPORTS:
+        if forget:
+            assert kernel.run(FORGET + "_block_probe()") == ("[] []\n", None), way
+        out, error = kernel.run(code)
+        assert error is None, (way, out)
+        assert kernel.run("_block_probe()") == (f"{loaded} {blocked}\n", None), way
+
+
+def test_the_import_hook_cannot_be_bypassed_and_graded_calls_may_import(kernel: Kernel) -> None:
+    """With the startup file's finder taken off sys.meta_path, a fresh import of mpmath (or
+    SymPy) is refused, by an import statement as by importlib: no unblocked copy through the
+    import system. A student function that imports mpmath itself, in a graded call, is not
+    taken for a shortcut by the helpers' profile hook (the import runs without it), and the
+    library is blocked afterwards."""
+    out, error = kernel.run(
+        FORGET + "import importlib\n"
+        "finder = sys.meta_path.pop(0)\n"
+        "try:\n"
+        "    for attempt in ('import mpmath', 'importlib.import_module(\\'sympy\\')'):\n"
+        "        try:\n"
+        "            exec(attempt)\n"
+        "            print('imported')\n"
+        "        except ImportError as error:\n"
+        "            print(error)\n"
+        "finally:\n"
+        "    sys.meta_path.insert(0, finder)\n"
+        "print(sorted(m for m in sys.modules if m.partition('.')[0] in ('sympy', 'mpmath')))\n"
+    )
+    assert error is None, out
+    hook = "can be imported only through the grading sandbox's import hook (first on sys.meta_path)"
+    assert out.splitlines() == [f"mpmath {hook}", f"sympy {hook}", "[]"]
+    out, error = kernel.run(
+        BLOCK_PROBE + FORGET + "import numpy as np\nfrom grading import check\n"
+        "def exp_so3(w):\n    import mpmath\n    return np.eye(3)\n"
+        "check('exp_so3', 'at zero', exp_so3, [[0.0, 0.0, 0.0]], [np.eye(3)], atol=1e-12)\n"
+        "print(sys.getprofile())\n_block_probe()"
+    )
+    assert error is None, out
+    assert out.splitlines() == [
+        "exp_so3: at zero: all 1 inputs pass.",
+        "None",
+        f"['mpmath'] {MPMATH_BLOCKED}",
+    ]
+
+
 def test_the_test_helpers_and_the_inputs_are_read_only_in_the_sandbox(kernel: Kernel) -> None:
     """grading.py (and the inputs file, when there is one) are mounted read-only over the
     scratch copy: the kernel imports them, and cannot change or replace them."""
@@ -1232,24 +1346,63 @@ def test_the_test_helpers_and_the_inputs_are_read_only_in_the_sandbox(kernel: Ke
     assert lines[0] == "True" and "changed" not in out and out.count("refused") == 3, out
 
 
+# Other versions of the libraries, for the startup file: an mpmath whose matrix functions lack
+# logm, a SymPy without its matrices (which imports the real mpmath).
+CHANGED_LIBRARIES = {
+    "mpmath/__init__.py": "from .matrices import calculus\nmp = fp = iv = calculus\n",
+    "mpmath/matrices/__init__.py": "",
+    "mpmath/matrices/calculus.py": "class MatrixCalculusMethods:\n    def expm(self, A):\n"
+    "        return A\n",
+    "sympy/__init__.py": "import mpmath\n",
+}
+
+
 def test_startup_file_stops_the_kernel_when_it_cannot_block(tmp_path: Path) -> None:
     """A library without one of the routines (a changed version): the startup file ends the
-    process (status 3) instead of letting a kernel run without the block."""
+    process (status 3) instead of letting a kernel run without the block, when the library
+    was imported before it ran as when a later import brings it (mpmath without logm, SymPy
+    without its matrices)."""
     script = SANDBOX / "kernel_startup.py"
-    code = (
+    startup = f"exec(compile(open({str(script)!r}).read(), 'kernel_startup.py', 'exec'), {{}})\n"
+    for name, text in CHANGED_LIBRARIES.items():
+        (tmp_path / "changed" / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "changed" / name).write_text(text)
+    (tmp_path / "changed" / "sympy").rename(tmp_path / "sympy")  # beside the real mpmath
+    imported_before = (
         "from mpmath.matrices.calculus import MatrixCalculusMethods\n"
-        "del MatrixCalculusMethods.logm\n"
-        f"exec(compile(open({str(script)!r}).read(), 'kernel_startup.py', 'exec'), {{}})\n"
-        "print('still running')\n"
+        "del MatrixCalculusMethods.logm\n" + startup
     )
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60
-    )
-    assert result.returncode == 3
-    assert "still running" not in result.stdout
-    assert "kernel_startup.py failed: KeyError('logm')" in result.stderr
+    cases = {
+        "imported before": (imported_before, "kernel_startup.py failed: KeyError('logm')"),
+        "mpmath later": (
+            startup + f"import sys\nsys.path.insert(0, {str(tmp_path / 'changed')!r})\n"
+            "import mpmath\n",
+            "kernel_startup.py failed to block mpmath: KeyError('logm')",
+        ),
+        "sympy later": (
+            startup + f"import sys\nsys.path.insert(0, {str(tmp_path)!r})\nimport sympy\n",
+            'kernel_startup.py failed to block sympy: ModuleNotFoundError("No module named '
+            "'sympy.matrices'\")",
+        ),
+    }
+    for case, (code, said) in cases.items():
+        result = subprocess.run(
+            [sys.executable, "-c", code + "print('still running')\n"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert result.returncode == 3, (case, result.stderr)
+        assert "still running" not in result.stdout, case
+        assert said in result.stderr, (case, result.stderr)
     unchanged = subprocess.run(
-        [sys.executable, "-c", code.replace("del MatrixCalculusMethods.logm\n", "")],
+        [
+            sys.executable,
+            "-c",
+            imported_before.replace("del MatrixCalculusMethods.logm\n", "")
+            + "print('still running')\n",
+        ],
         cwd=tmp_path,
         capture_output=True,
         text=True,
