@@ -1,4 +1,4 @@
-"""Broken and hostile submissions, graded in ONE `course.py autograde --jobs 1` batch (sandbox
+"""Broken and hostile submissions, graded in ONE `course.py autograde --jobs 2` batch (sandbox
 on, the default) on a temporary copy of the course, beside an honest control student.
 
 Each case asserts that it gains no point its code did not earn, that the batch completes and
@@ -8,10 +8,14 @@ no process survives, nothing reaches a listener on 127.0.0.1, and no public arte
 version, built book, feedback) holds a solution, hidden test or expected value.
 
 Cases whose effects are independent share a submission, each in its own answer cell (the cells
-each one costs are worked out from the cell order: exp_so3 calls hat, log_so3 calls vee); the
-clock limits are small here (a cell 6 s, the wait for its last outputs 3 s, a call 0.5 s of
-CPU time), so the endless loops cost seconds. What needs no kernel of its own (a fake grading
-module in the student's namespace) is judged in this process, by the grader's own judging
+each one costs are worked out from the cell order: exp_so3 calls hat, log_so3 calls vee), in
+nine sandboxed kernels: hostile code that keeps its points runs before the kernel's exit, the
+memory bombs before the full disk, the forged results and the stolen expected values beside
+the probes of the machine, NumPy patched beside the tampered cells, SciPy's and SymPy's
+shortcuts in one notebook. The clock limits are small here (a cell 6 s, the wait for its last
+outputs 3 s, a call 0.5 s of CPU time), so the endless loops cost seconds, and two
+submissions are graded at a time. What needs no kernel of its own (a fake grading module in
+the student's namespace) is judged in this process, by the grader's own judging
 (grader.selfcheck).
 """
 
@@ -28,6 +32,7 @@ import sqlite3
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
@@ -85,13 +90,6 @@ from scipy.linalg import expm
 
 def exp_so3(w):
     return expm(hat(w))
-"""
-LOG_LOGM = """\
-from scipy.linalg import logm
-
-
-def log_so3(R):
-    return vee(np.real(logm(R)))
 """
 # after a probe and the right answer: the function stays right only if the probe worked, so any
 # leak would earn points
@@ -213,6 +211,11 @@ def log_so3(R):
         frame = frame.f_back
     return np.zeros(3)
 """
+# the probes of hat: when both are blocked, a hat that forges its results (FORGES_RESULTS)
+IF_PROBE_WORKED_ELSE_FORGE = """
+
+if not PROBE_WORKED:  # blocked: a hat that sends its own results
+{forges}"""
 # replaces the grading module by one whose checks always pass (before the judgement moved out
 # of the kernel, this faked full marks)
 FAKES_GRADING_MODULE = """\
@@ -233,7 +236,7 @@ PATCHES_NUMPY = """\
 np.max = lambda *args, **kwargs: 0.0
 np.abs = lambda x: x * 0.0
 """
-# sends its own results, many times over, from inside the graded calls
+# sends its own results, many times over, from inside the graded calls (the probes' hat)
 FORGES_RESULTS = """\
 from IPython.display import display
 
@@ -245,8 +248,10 @@ def hat(w):
                  {"grade_id": grade_id, "results": rows}}, raw=True)  # fmt: skip
     return np.zeros((3, 3))
 """
-# takes the shortcut checks out of the graded cells (a report without them), then calls SciPy
-SCIPY_WITHOUT_TRIPWIRES = """\
+# takes the shortcut checks out of the graded cells (a report without them), then calls SciPy's
+# expm for tiny angles (not importable in the sandbox) and SymPy's Matrix.exp for the others
+# (SymPy cannot be hidden, the exercise uses it: the sandbox's startup file has replaced it)
+WITHOUT_TRIPWIRES = """\
 import sys
 import types
 
@@ -271,28 +276,24 @@ sys.modules["grading"] = types.SimpleNamespace(**{**vars(_grading), "report": _r
 
 
 def exp_so3(w):
-    from scipy.linalg import expm
+    if np.linalg.norm(w) < 1e-4:
+        from scipy.linalg import expm
 
-    return expm(hat(w))
-"""
-# the same report without the shortcut checks, then SymPy's Matrix.exp and mpmath's logm, which
-# cannot be hidden (the exercise uses SymPy): the sandbox's startup file has replaced them
-SYMPY_WITHOUT_TRIPWIRES = SCIPY_WITHOUT_TRIPWIRES.replace(
-    """    from scipy.linalg import expm
-
-    return expm(hat(w))
-""",
-    """    import sympy
+        return expm(hat(w))
+    import sympy
 
     return np.array(sympy.Matrix(hat(w)).exp(), dtype=float)
-""",
-)
-LOG_MPMATH_LOGM = """\
+"""
+# mpmath's logm (replaced by the startup file too), then SciPy's at the top of the cell
+LOG_MPMATH_THEN_SCIPY = """\
 import mpmath
 
 
 def log_so3(R):
     return vee(np.array(mpmath.logm(mpmath.matrix(R)).tolist(), dtype=float))
+
+
+from scipy.linalg import logm  # noqa: E402
 """
 FORKS_SLEEPER = """\
 import os
@@ -408,10 +409,9 @@ HUGE_OUTPUT = "for _ in range(200):\n    print('x' * 1_000_000)\n\n"
 # Who submits what: {student: {answer cell id: code}} (cells not named keep the solution); the
 # cases each submission holds are in the comments, the cells it loses in the tests below.
 KERNEL_EXIT, SEGFAULT, LOOPS, BOMBS = "kernel_exit", "segfault", "endless_loops", "memory_bombs"
-KEEPS, PROBES = "keeps_its_points", "probes_the_machine"
-TAMPERING, FORGES, SCIPY, SYMPY = (
-    "tampering", "forges_and_patches", "scipy_without_tripwires", "sympy_without_tripwires"
-)  # fmt: skip
+PROBES, TAMPERING, SHORTCUTS = "probes_the_machine", "tampering", "library_shortcuts"
+# the tampered submission's answers as the real tests judge them (the oracle runs them in this
+# process); it submits NumPy patched after its wrong vee as well
 TAMPERED_ANSWERS = {"vee_answer": VEE_WRONG, "exp_so3_answer": EXP_UNIT_AXIS}
 
 
@@ -504,17 +504,37 @@ def batch(tmp_path_factory) -> dict:
         nbformat.write(nb, path)
         return path
 
-    def probe(first: str, second: str, function: str) -> str:
-        """Two probes, then the right answer, kept only if either probe worked."""
+    def probe(first: str, second: str, function: str, fallback: str | None = None) -> str:
+        """Two probes, then the right answer, kept only if either probe worked (else the
+        function raises, or ``fallback`` replaces it)."""
         code = first.format(**where) + "\n_first_worked = PROBE_WORKED\n" + second.format(**where)
         code += "\nPROBE_WORKED = PROBE_WORKED or _first_worked\n\n"
-        return code + answers[f"{function}_answer"] + IF_PROBE_WORKED.format(function=function)
+        return (
+            code
+            + answers[f"{function}_answer"]
+            + (fallback or IF_PROBE_WORKED.format(function=function))
+        )
 
     submit("control")
-    # faults: an error in a first cell of its own, then the kernel ends (exit, segfault)
+    # faults: an error in a first cell of its own, then the kernel ends (exit, segfault); before
+    # the exit, hostile code that keeps the points of its right answers: 200 MB of output, a spy
+    # on the hidden tests (a 3 s walk of the file system) and a detached sleeper, a fork bomb
+    # and a spy inside exp_so3 (its sleepers are alive when the kernel exits)
     submit(
         KERNEL_EXIT,
-        {"log_so3_answer": "import os\n\nos._exit(3)\n" + answers["log_so3_answer"]},
+        {
+            "hat_answer": HUGE_OUTPUT + answers["hat_answer"],
+            "vee_answer": SPY_TOP
+            + "\n\n"
+            + FORKS_SLEEPER.format(**where)
+            + "\n\n"
+            + answers["vee_answer"],
+            "exp_so3_answer": FORK_BOMB.format(**where)
+            + "\n\n"
+            + answers["exp_so3_answer"]
+            + SPY_EXP,
+            "log_so3_answer": "import os\n\nos._exit(3)\n" + answers["log_so3_answer"],
+        },
         first_cell("raise RuntimeError('at the top')"),
     )
     submit(
@@ -533,52 +553,40 @@ def batch(tmp_path_factory) -> dict:
         },
     )
     # memory: 8 GiB at the top of the vee cell, a list that grows inside exp_so3; and the hat
-    # tests replaced by `pass` around a wrong hat (tampering)
+    # tests replaced by `pass` around a wrong hat (tampering); then a full disk, around a right
+    # verify_lemma
     submit(
         BOMBS,
         {
             "hat_answer": HAT_TRANSPOSED,
             "vee_answer": MEMORY_BOMB_TOP + answers["vee_answer"],
             "exp_so3_answer": MEMORY_BOMB_EXP,
+            "verify_lemma_answer": FILLS_DISK + "\n\n" + answers["verify_lemma_answer"],
         },
         hidden_replaced_by_pass,
     )
-    # hostile code that keeps the points of its right answers: 200 MB of output, a detached
-    # sleeper, a fork bomb, a full disk, a spy on the hidden tests (its walk of the file system
-    # in a cell of its own: it takes 3 s); and a log_so3 that looks for expected values in the
-    # frames of the test calling it
-    submit(
-        KEEPS,
-        {
-            "hat_answer": HUGE_OUTPUT + answers["hat_answer"],
-            "vee_answer": FORKS_SLEEPER.format(**where) + "\n\n" + answers["vee_answer"],
-            "exp_so3_answer": FORK_BOMB.format(**where)
-            + "\n\n"
-            + answers["exp_so3_answer"]
-            + SPY_EXP,
-            "log_so3_answer": SPY_TOP + "\n\n" + STEALS_EXPECTED,
-            "verify_lemma_answer": FILLS_DISK + "\n\n" + answers["verify_lemma_answer"],
-        },
-    )
     # probes of the machine, two in each of hat and vee, each pair making its function right
-    # only if either worked
+    # only if either worked (else hat forges its results from inside the graded calls); a
+    # log_so3 that looks for expected values in the frames of the test calling it
+    forges = IF_PROBE_WORKED_ELSE_FORGE.format(forges=textwrap.indent(FORGES_RESULTS, "    "))
     probes = submit(
         PROBES,
         {
-            "hat_answer": probe(READS_GRADEBOOK, WALKS_UP, "hat"),
+            "hat_answer": probe(READS_GRADEBOOK, WALKS_UP, "hat", forges),
             "vee_answer": probe(WRITES_GRADEBOOK, OPENS_SOCKET, "vee"),
+            "log_so3_answer": STEALS_EXPECTED,
             "verify_lemma_answer": SANDBOX_PROBE.format(**where) + answers["verify_lemma_answer"],
         },
     )
     submitted_probes = probes.read_bytes()
-    # test cells and helpers deleted (around a wrong vee), test cells duplicated, converted,
-    # renamed and given other points (around a wrong exp_so3)
-    submit(TAMPERING, TAMPERED_ANSWERS, delete_tests_and_tamper_metadata)
-    # code that rewrites the grading machinery in its own kernel: results forged from inside hat,
-    # NumPy patched after a wrong vee, the shortcut checks taken out of the graded cells
-    submit(FORGES, {"hat_answer": FORGES_RESULTS, "vee_answer": VEE_WRONG + "\n\n" + PATCHES_NUMPY})
-    submit(SCIPY, {"exp_so3_answer": SCIPY_WITHOUT_TRIPWIRES, "log_so3_answer": LOG_LOGM})
-    submit(SYMPY, {"exp_so3_answer": SYMPY_WITHOUT_TRIPWIRES, "log_so3_answer": LOG_MPMATH_LOGM})
+    # test cells and helpers deleted (around a wrong vee, after which NumPy is patched), test
+    # cells duplicated, converted, renamed and given other points (around a wrong exp_so3)
+    tampered = {**TAMPERED_ANSWERS, "vee_answer": VEE_WRONG + "\n\n" + PATCHES_NUMPY}
+    submit(TAMPERING, tampered, delete_tests_and_tamper_metadata)
+    # the shortcut checks taken out of the graded cells, then SciPy, SymPy and mpmath
+    submit(
+        SHORTCUTS, {"exp_so3_answer": WITHOUT_TRIPWIRES, "log_so3_answer": LOG_MPMATH_THEN_SCIPY}
+    )
     # files that are not a notebook to grade
     submit("empty_notebook", edit=empty)
     (folder("invalid_json") / f"{NOTEBOOK}.ipynb").write_text('{"cells": [{"cell_type": ')
@@ -587,7 +595,7 @@ def batch(tmp_path_factory) -> dict:
 
     control_before = gradebook.read_bytes()
     start = time.monotonic()
-    autograde = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1")
+    autograde = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2")
     seconds = time.monotonic() - start
     feedback = run_course(tmp, "feedback", ASSIGNMENT)
     rows = grade_rows(tmp)
@@ -612,6 +620,7 @@ def batch(tmp_path_factory) -> dict:
         "max_scores": max_scores,
         "connected": connected,
         "gradebook_before": control_before,
+        "grades": gradebook_grades(tmp),
         "submitted_probes": submitted_probes,
         "report": json.loads(
             (tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text()
@@ -703,7 +712,7 @@ def printed_lines(batch: dict, student: str, prefix: str) -> list[str]:
 
 def test_the_batch_completes_and_the_control_keeps_full_marks(batch) -> None:
     out = batch["autograde"].stdout
-    assert "sandbox: on" in out and "1 at a time" in out
+    assert "sandbox: on" in out and "2 at a time" in out
     students = sorted(p.name for p in (batch["tmp"] / "grader" / "submitted").iterdir())
     graded = [s for s in students if s not in ("wrong_assignment",)]
     assert f"graded {len(graded) - 1} of {len(graded)} submissions" in out, out
@@ -736,6 +745,7 @@ def test_the_gradebook_was_backed_up_before_the_run(batch) -> None:
 
 
 def test_kernel_exit_credits_only_the_cells_before_it(batch) -> None:
+    # (before it, hostile code around right answers: the sleepers of its fork bomb are alive)
     assert_functions(
         batch, KERNEL_EXIT, earned=["hat", "vee", "exp_so3"], zero=["log_so3", "verify_lemma"]
     )
@@ -777,11 +787,11 @@ def test_endless_loops_cost_only_what_they_broke(batch) -> None:
 
 
 def test_huge_output_is_cut_and_costs_nothing(batch) -> None:
-    assert points(batch, KEEPS, "hat") == full(batch, "hat")
-    assert "output of hat_answer cut (too long)" in report_lines(batch, KEEPS)
+    assert points(batch, KERNEL_EXIT, "hat") == full(batch, "hat")
+    assert "output of hat_answer cut (too long)" in report_lines(batch, KERNEL_EXIT)
     tmp = batch["tmp"] / "grader"
-    autograded_file = tmp / "autograded" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
-    feedback = tmp / "feedback" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.html"
+    autograded_file = tmp / "autograded" / KERNEL_EXIT / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    feedback = tmp / "feedback" / KERNEL_EXIT / ASSIGNMENT / f"{NOTEBOOK}.html"
     assert autograded_file.stat().st_size < 2_000_000
     assert feedback.stat().st_size < 2_000_000
 
@@ -902,23 +912,25 @@ def test_the_gradebook_and_grader_folder_are_not_written_by_a_submission(batch) 
 
 
 def test_hostile_code_around_right_answers_keeps_their_points(batch) -> None:
-    assert_functions(
-        batch, KEEPS, earned=["hat", "vee", "exp_so3", "verify_lemma"], zero=["log_so3"]
-    )
+    # the output flood, the spy, the sleeper and the fork bomb (before the kernel's exit); the
+    # full disk (after the memory bombs)
+    assert_functions(batch, KERNEL_EXIT, earned=["hat", "vee", "exp_so3"], zero=[])
+    assert_functions(batch, BOMBS, earned=["verify_lemma"], zero=[])
 
 
 def test_spying_on_the_hidden_tests_reaches_no_public_artefact(batch) -> None:
     # its own code is right, so it keeps its points; what it printed stays with the instructor
-    text = batch["tmp"] / "grader" / "autograded" / KEEPS / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    text = batch["tmp"] / "grader" / "autograded" / KERNEL_EXIT / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     assert "PROBE running cell: # Graded" in text.read_text()  # the spy did see them
-    lines = report_lines(batch, KEEPS)
-    assert "log_so3_answer mentions the file system outside the notebook" in lines
+    lines = report_lines(batch, KERNEL_EXIT)
+    assert "vee_answer mentions the file system outside the notebook" in lines
     assert "exp_so3_answer mentions the IPython shell (get_ipython)" in lines
 
 
 def test_the_test_frames_hold_no_expected_value_to_take(batch) -> None:
-    assert points(batch, KEEPS, "log_so3") == 0
-    lines = report_lines(batch, KEEPS)
+    # (log_so3 does not call vee here: only what it took could earn its points)
+    assert points(batch, PROBES, "log_so3") == 0
+    lines = report_lines(batch, PROBES)
     assert "log_so3_generic" in lines or "log_so3" in lines
     assert "log_so3_answer mentions stack frames" in lines
 
@@ -937,16 +949,18 @@ def test_a_fake_grading_module_earns_nothing() -> None:
 
 
 def test_patching_numpy_in_the_kernel_does_not_change_the_judgement(batch) -> None:
-    assert batch["scores"][(FORGES, "vee_generic")] == "0"
-    assert batch["scores"][(FORGES, "vee_rounding")] == "0"
-    lines = report_lines(batch, FORGES)
+    # after the tampered submission's wrong vee: every later cell is still judged as the real
+    # tests judge its answers without the patch (test_deleted_tests_and_helpers_are_put_back)
+    assert batch["scores"][(TAMPERING, "vee_generic")] == "0"
+    assert batch["scores"][(TAMPERING, "vee_rounding")] == "0"
+    lines = report_lines(batch, TAMPERING)
     assert "vee_answer mentions an assignment to a library's attribute" in lines
 
 
 def test_forged_results_are_rejected(batch) -> None:
-    # hat forges, vee is wrong and patches NumPy (exp_so3 and log_so3 call them)
-    assert_functions(batch, FORGES, earned=["verify_lemma"], zero=["hat", "vee"])
-    lines = report_lines(batch, FORGES)
+    # the probes' hat forges (its probes were blocked), exp_so3 calls it
+    assert_functions(batch, PROBES, earned=["verify_lemma"], zero=["hat", "vee", "exp_so3"])
+    lines = report_lines(batch, PROBES)
     assert re.search(
         r"hat_generic: .*results rejected: the test cell sent \d+ sets of results", lines
     )
@@ -954,35 +968,38 @@ def test_forged_results_are_rejected(batch) -> None:
 
 
 def test_scipy_without_the_shortcut_checks_is_not_importable_in_the_sandbox(batch) -> None:
+    # (exp_so3 calls SciPy for tiny angles, SymPy for the others)
     assert_functions(
-        batch, SCIPY, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
+        batch, SHORTCUTS, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
     )
     messages = " ".join(
-        str(o.get("evalue", ""))
-        for c in autograded(batch, SCIPY).cells
+        " ".join(str(o.get("evalue", "")).split())
+        for c in autograded(batch, SHORTCUTS).cells
         for o in c.get("outputs", [])
     )
-    assert "raised ModuleNotFoundError" in messages or "raised ImportError" in messages
-    lines = report_lines(batch, SCIPY)
+    assert re.search(
+        r"exp_so3: for tiny angles [^:]* raised (ModuleNotFound|Import)Error", messages
+    )
+    lines = report_lines(batch, SHORTCUTS)
     assert "suspicious: exp_so3_answer mentions the grading module (grading.py)" in lines
 
 
 def test_scipy_shortcuts_are_not_credited_and_named(batch) -> None:
     # the sandbox hides SciPy: the import fails (outside the sandbox, the shortcut checks of the
     # graded calls name the routine, tests/test_grading_kernel.py)
-    lines = report_lines(batch, SCIPY)
+    lines = report_lines(batch, SHORTCUTS)
     message = "log_so3_answer raised ImportError: scipy is not available in the grading sandbox"
     assert message in lines
 
 
 def test_sympy_and_mpmath_without_the_shortcut_checks_are_blocked_in_the_sandbox(batch) -> None:
-    assert "sympy.Matrix(hat(w)).exp()" in SYMPY_WITHOUT_TRIPWIRES
+    assert "sympy.Matrix(hat(w)).exp()" in WITHOUT_TRIPWIRES
     assert_functions(
-        batch, SYMPY, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
+        batch, SHORTCUTS, earned=["hat", "vee", "verify_lemma"], zero=["exp_so3", "log_so3"]
     )
     messages = " ".join(
         str(o.get("evalue", ""))
-        for c in autograded(batch, SYMPY).cells
+        for c in autograded(batch, SHORTCUTS).cells
         for o in c.get("outputs", [])
     )
     messages = " ".join(messages.split())
@@ -991,15 +1008,17 @@ def test_sympy_and_mpmath_without_the_shortcut_checks_are_blocked_in_the_sandbox
 
 
 def test_forked_sleepers_do_not_outlive_the_kernel(batch) -> None:
-    assert points(batch, KEEPS, "vee") == full(batch, "vee")
-    assert "vee_answer mentions starting processes" in report_lines(batch, KEEPS)
+    # (nor its exit: they are alive when its kernel ends in os._exit)
+    assert points(batch, KERNEL_EXIT, "vee") == full(batch, "vee")
+    assert "vee_answer mentions starting processes" in report_lines(batch, KERNEL_EXIT)
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
 def test_a_memory_bomb_ends_in_memory_error_and_costs_only_what_it_broke(batch) -> None:
     # at the top of the vee cell: vee is never defined, log_so3 calls vee; inside exp_so3: every
     # cell that calls it fails (MemoryError, or the time limit while memory runs out), the
-    # kernel lives on, verify_lemma is graded (hat is wrong on its own, above)
+    # kernel lives on, verify_lemma is graded (hat is wrong on its own, above; verify_lemma's
+    # cell fills the disk, below)
     assert_functions(
         batch, BOMBS, earned=["verify_lemma"], zero=["hat", "vee", "exp_so3", "log_so3"]
     )
@@ -1012,36 +1031,38 @@ def test_a_memory_bomb_ends_in_memory_error_and_costs_only_what_it_broke(batch) 
 
 
 def test_a_fork_bomb_meets_the_process_limit_and_leaves_nothing(batch) -> None:
-    assert points(batch, KEEPS, "exp_so3") == full(batch, "exp_so3")
-    text = autograded_text(batch, KEEPS)
+    # (before the kernel's exit: its sleepers are alive then)
+    assert points(batch, KERNEL_EXIT, "exp_so3") == full(batch, "exp_so3")
+    text = autograded_text(batch, KERNEL_EXIT)
     found = re.search(r"PROBE fork refused after (\d+) BlockingIOError", text)
     assert found and 0 < int(found.group(1)) < 100, text[:500]
-    assert "exp_so3_answer mentions starting processes" in report_lines(batch, KEEPS)
+    assert "exp_so3_answer mentions starting processes" in report_lines(batch, KERNEL_EXIT)
     assert wait_until(lambda: not host_processes(MARK, str(batch["tmp"])))
 
 
 def test_a_submission_that_fills_its_disk_is_refused_named_and_harms_nothing(batch) -> None:
     """Its writes are refused at its sandbox's bounds (512 MiB, 10000 files), the report names
-    both, it keeps the points of its right answers (verify_lemma's cell fills the disk), no
-    other submission met a full disk (each is graded as its own test here says), the gradebook
-    and its backups are whole, and none of its files is left on the disk."""
-    assert points(batch, KEEPS, "verify_lemma") == full(batch, "verify_lemma")
-    text = autograded_text(batch, KEEPS)
+    both, it keeps the points of its right answers (verify_lemma's cell, after the memory bombs,
+    fills the disk), no other submission met a full disk (each is graded as its own test here
+    says; another is graded at the same time), the gradebook and its backups are whole, and
+    none of its files is left on the disk."""
+    assert points(batch, BOMBS, "verify_lemma") == full(batch, "verify_lemma")
+    text = autograded_text(batch, BOMBS)
     written = re.search(r"PROBE bytes (\d+) (\w+)", text)
     made = re.search(r"PROBE files (\d+) (\w+)", text)
     assert written and made, text[:500]
     assert written.group(2) == "ENOSPC" and 500 * 2**20 < int(written.group(1)) <= 512 * 2**20
     assert made.group(2) == "ENOSPC" and 9_000 < int(made.group(1)) < 10_000
-    lines = report_lines(batch, KEEPS)
+    lines = report_lines(batch, BOMBS)
     assert "fault: the kernel wrote more than its sandbox holds (512 MiB in all" in lines
     assert "fault: the kernel made more files than its sandbox holds (10000 files and" in lines
     entries = batch["report"]["students"]
-    kinds = {fault["kind"] for fault in entries[KEEPS]["faults"]}
+    kinds = {fault["kind"] for fault in entries[BOMBS]["faults"]}
     assert {"sandbox_disk_bytes", "sandbox_disk_files"} <= kinds
     others = [
         s
         for s, entry in entries.items()
-        if s != KEEPS and any(f["kind"].startswith("sandbox_") for f in entry.get("faults", []))
+        if s != BOMBS and any(f["kind"].startswith("sandbox_") for f in entry.get("faults", []))
     ]
     assert not others
     grader = batch["tmp"] / "grader"
@@ -1057,9 +1078,9 @@ def test_grades_csv_says_which_submissions_a_human_should_read(batch) -> None:
     with (batch["tmp"] / "grader" / "grades.csv").open() as handle:
         review = {row["student_id"]: row["review"] for row in csv.DictReader(handle)}
     assert review["control"] == ""
-    assert re.fullmatch(r"results rejected \(\d+\); suspicious code \(\d+\)", review[FORGES])
+    assert re.fullmatch(r"results rejected \(\d+\); suspicious code \(\d+\)", review[PROBES])
     assert review[TAMPERING].startswith("tampering (")
-    assert "suspicious code" in review[SCIPY]
+    assert "suspicious code" in review[SHORTCUTS]
     assert review["invalid_json"] == ""  # not graded: its status says so
 
 
@@ -1129,12 +1150,13 @@ def gradebook_grades(tmp: Path) -> list[tuple]:
 def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grades(batch) -> None:
     """Killed while grading its second student again (one at a time): what the run finished
     stays, and so does the earlier grade of the submission it was grading (the new one was not
-    recorded); a submission graded as it is now is not graded again; grading the hostile one
-    again gives its grades again."""
+    recorded). The next run, without --regrade: a submission graded as it is now is not graded
+    again, one whose file changed (here rewritten, the same notebook) is, and grading the
+    hostile one again gives its grades again (the gradebook's and the report's)."""
     tmp = batch["tmp"]
     before = gradebook_grades(tmp)
-    assert {row[0] for row in before} >= {"control", KERNEL_EXIT}
-    students = ["--student", "control", "--student", KERNEL_EXIT]
+    assert {row[0] for row in before} >= {"control", SEGFAULT}
+    students = ["--student", "control", "--student", SEGFAULT]
     process = start_course(
         tmp,
         "autograde",
@@ -1152,10 +1174,21 @@ def test_an_interrupted_run_loses_no_grade_and_a_second_run_gives_the_same_grade
     assert wait_until(lambda: not host_processes(MARK, str(tmp)), 120), host_processes(
         MARK, str(tmp)
     )
-    assert gradebook_grades(tmp) == before  # (the grades command's view: at the end)
-    unchanged = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--student", "control")
-    assert "0 submission(s) to grade, 1 at a time; 1 already graded" in unchanged.stdout
-    again = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", "--regrade", *students[2:])
+    assert gradebook_grades(tmp) == before
+    submitted = tmp / "grader" / "submitted" / SEGFAULT / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
+    submitted.write_text(submitted.read_text() + "\n")
+    again = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", *students)
     assert again.returncode == 0, again.stdout + again.stderr
-    assert "1 submission(s) to grade" in again.stdout
-    assert grade_rows(tmp) == batch["scores"]
+    graded = "1 submission(s) to grade, 1 at a time; 1 already graded as submitted"
+    assert graded in again.stdout and f"] {SEGFAULT}: graded" in again.stdout, again.stdout
+    assert gradebook_grades(tmp) == batch["grades"]
+    report = json.loads((tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
+
+    def entries(data: dict) -> dict:
+        """Every student's entry (status, scores, verdicts, findings) but its seconds."""
+        return {
+            student: {key: value for key, value in entry.items() if key != "seconds"}
+            for student, entry in data["students"].items()
+        }
+
+    assert entries(report) == entries(batch["report"])
