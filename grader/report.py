@@ -226,14 +226,15 @@ def _svg(figure) -> str:
 
 
 def plots(report: dict) -> dict[str, str]:
-    """The histogram of totals and one bar plot of regime pass rates per function, as <img>."""
-    import matplotlib
+    """The histogram of totals and one bar plot of regime pass rates per function, as <img>.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Figures of their own (``matplotlib.figure.Figure``), drawn by the SVG backend only: no
+    pyplot, no GUI or Agg backend, nothing registered to close (the same SVG as pyplot's)."""
+    from matplotlib.figure import Figure
 
     found = {}
-    figure, axes = plt.subplots(figsize=(6, 2.6))
+    figure = Figure(figsize=(6, 2.6))
+    axes = figure.subplots()
     top = report["totals"]["max_score"] or 1
     bins = min(int(top) + 1, 30) if top >= 1 else 10
     axes.hist(list(report["totals"]["scores"].values()), bins=bins, range=(0, top))
@@ -241,16 +242,15 @@ def plots(report: dict) -> dict[str, str]:
     axes.set_xlabel("total score")
     axes.set_ylabel("submissions")
     found["totals"] = _svg(figure)
-    plt.close(figure)
     for function, regimes in report["functions"].items():
-        figure, axes = plt.subplots(figsize=(6, 0.45 * len(regimes) + 0.8))
+        figure = Figure(figsize=(6, 0.45 * len(regimes) + 0.8))
+        axes = figure.subplots()
         rates = [100 * (r["pass_rate"] or 0) for r in regimes]
         axes.barh([r["grade_id"] for r in regimes], rates, color="#55a868")
         axes.set_xlim(0, 100)
         axes.invert_yaxis()
         axes.set_xlabel(f"{function}: students with full marks (%)")
         found[function] = _svg(figure)
-        plt.close(figure)
     return found
 
 
