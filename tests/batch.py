@@ -34,7 +34,12 @@ from __future__ import annotations
 
 import ast
 import csv
+import json
+import os
+import signal
 import subprocess
+import sys
+import threading
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +47,7 @@ from pathlib import Path
 import nbformat
 
 from tests.assignments import ASSIGNMENTS, Mistake, batch_mistake, solution_answers
-from tests.course_copy import copy_course, course_env, run_course, submit
+from tests.course_copy import copy_course, course_env, submit
 
 FULL, BLANK, BUGGY, TWIN, HOSTILE, BROKEN, ABSENT = (
     "full", "blank", "buggy", "buggy_twin", "hostile", "broken_json", "absent"
@@ -323,6 +328,130 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
+# The course's commands of one course copy, run in children of one Python started in it (the
+# copy's own grader package, with nbgrader, nbconvert, SQLAlchemy and matplotlib imported
+# once), each command forked for itself: ``python -m grader.course ARGS`` all the same (its
+# ``main`` as its own process runs it, its environment, exit status and output), a few seconds
+# of imports less per command. One request (a JSON line) is a list of commands started at
+# once; the answer (a JSON line) their exit statuses and outputs, when all have ended.
+COURSE_SHELL = """import sys
+sys.modules.setdefault("rfc3987_syntax", None)  # as grader/__init__.py: before jsonschema
+import json, os, tempfile, traceback
+sys.path.insert(0, os.getcwd())
+import grader.course
+import grader.commands.autograde, grader.commands.feedback, grader.commands.grades
+import grader.commands.release, grader.ledger, grader.similarity
+import matplotlib.figure, matplotlib.backends.backend_svg
+import nbgrader.apps.api, nbgrader.converters
+
+assert grader.__file__.startswith(os.getcwd()), grader.__file__  # the copy's own grader
+PROGRAM = str(grader.course.GRADER / "course.py")
+
+
+def command(request):
+    os.environ.clear()
+    os.environ.update(request["env"])
+    sys.argv = [PROGRAM, *request["argv"]]
+    try:
+        return grader.course.main(request["argv"], own_process=True)
+    except SystemExit as stop:
+        return stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+    except BaseException:
+        traceback.print_exc()
+        return 1
+
+
+for line in sys.stdin:
+    started = []
+    for request in json.loads(line):
+        out = tempfile.TemporaryFile()
+        err = out if request["merge"] else tempfile.TemporaryFile()
+        pid = os.fork()
+        if pid == 0:
+            os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
+            os.dup2(out.fileno(), 1)
+            os.dup2(err.fileno(), 2)
+            code = command(request)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code or 0)
+        started.append((pid, out, err))
+    answers = []
+    for pid, out, err in started:
+        status = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+        texts = []
+        for handle in dict.fromkeys((out, err)):  # one file when merged
+            handle.seek(0)
+            texts.append(handle.read().decode(errors="replace"))
+        answers.append({"status": status, "stdout": texts[0], "stderr": "".join(texts[1:])})
+    print(json.dumps(answers), flush=True)
+os._exit(0)
+"""
+
+
+class CourseShell:
+    """The course's commands in the course copy ``root``, run by one Python started there
+    (COURSE_SHELL); a context manager (the Python ends on leaving)."""
+
+    def __init__(self, root: Path, env: dict[str, str], timeout: float = 900) -> None:
+        self.root, self.timeout = root, timeout
+        self.process = subprocess.Popen(
+            [sys.executable, "-c", COURSE_SHELL],
+            cwd=root,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+            start_new_session=True,  # its commands and their workers: one group, to end at once
+        )
+
+    def __enter__(self) -> CourseShell:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.stdin.close()
+            try:
+                self.process.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self._kill()
+
+    def _kill(self) -> None:
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+    def run_all(
+        self, *commands: tuple[str, ...], env: dict[str, str], merge: bool = False
+    ) -> list[subprocess.CompletedProcess]:
+        """``python -m grader.course ARGS`` for each ARGS of ``commands``, all started at once
+        with ``env``; their results (``merge``: stderr into stdout, as one stream)."""
+        requests = [{"argv": list(c), "env": env, "merge": merge} for c in commands]
+        watchdog = threading.Timer(self.timeout, self._kill)  # the shell and every command
+        watchdog.start()
+        try:
+            self.process.stdin.write(json.dumps(requests) + "\n")
+            self.process.stdin.flush()
+            answer = self.process.stdout.readline()
+        finally:
+            watchdog.cancel()
+        assert answer, f"the course's Python in {self.root} ended (or took {self.timeout} s)"
+        return [
+            subprocess.CompletedProcess(
+                ["python", "-m", "grader.course", *c], a["status"], a["stdout"], a["stderr"]
+            )
+            for c, a in zip(commands, json.loads(answer), strict=True)
+        ]
+
+    def run(self, *args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
+        """``python -m grader.course ARGS`` with ``env`` (output captured)."""
+        return self.run_all(args, env=env)[0]
+
+
 def checked(result: subprocess.CompletedProcess, what: str) -> subprocess.CompletedProcess:
     assert result.returncode == 0, f"{what}:\n{result.stdout}\n{result.stderr}"
     return result
@@ -336,14 +465,15 @@ def grade_batch(root: Path) -> Batch:
     assert ONE in assignments, f"the batch's assignment {ONE} is not in the course"
     copy_course(root, assignments=tuple(assignments))
     env = course_env(**BATCH_SETTINGS)
-    release = checked(run_course(root, "release", env=env), "release")
-    for a in assignments.values():
-        submit_all(root, a)
-    with Gradebook(f"sqlite:///{root / 'grader' / 'gradebook.db'}") as gradebook:
-        gradebook.update_or_create_student(ABSENT)
-    autograde = run_course(root, "autograde", "--jobs", "1", env=env)
-    feedback = checked(run_course(root, "feedback", env=env), "feedback")
-    grades = checked(run_course(root, "grades", env=env), "grades")
+    with CourseShell(root, env) as shell:
+        release = checked(shell.run("release", env=env), "release")
+        for a in assignments.values():
+            submit_all(root, a)
+        with Gradebook(f"sqlite:///{root / 'grader' / 'gradebook.db'}") as gradebook:
+            gradebook.update_or_create_student(ABSENT)
+        autograde = shell.run("autograde", "--jobs", "1", env=env)
+        feedback = checked(shell.run("feedback", env=env), "feedback")
+        grades = checked(shell.run("grades", env=env), "grades")
     return Batch(
         root=root,
         assignments=assignments,

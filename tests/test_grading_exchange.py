@@ -6,7 +6,9 @@ and each student fetches its own. The accounts are removed at the end, also on f
 
 Each student's commands run in children of one Python of its own, started at the beginning
 (``SHELL``: nbgrader imported once, each step forked from it), rather than in a new interpreter
-per command: nbgrader's own command line all the same, a second or two less per step."""
+per command: nbgrader's own command line all the same, a second or two less per step; so do the
+instructor's commands, ``python -m grader.course ...`` each forked from one Python of the
+instructor's (tests/batch.py, ``CourseShell``)."""
 
 from __future__ import annotations
 
@@ -17,7 +19,6 @@ import pwd
 import re
 import shutil
 import subprocess
-import sys
 import tempfile
 import threading
 from collections.abc import Iterator
@@ -29,6 +30,7 @@ from nbgrader.api import Gradebook
 
 from grader.course import load_config
 from tests.assignments import NOTEBOOKS, mistakes
+from tests.batch import CourseShell
 from tests.course_copy import copy_course, solution_code
 from tests.course_copy import submit as submit_by_hand
 from tests.so3_submissions import HAT_TRANSPOSED
@@ -199,14 +201,18 @@ class Student:
         subprocess.run(["userdel", self.name], capture_output=True, timeout=60)
 
 
-def instructor(*args: str, cwd: Path, exchange: Path) -> subprocess.CompletedProcess:
+def instructor_env(exchange: Path) -> dict[str, str]:
+    """The environment of the instructor's commands: the exchange at ``exchange``."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore", "SO3_EXCHANGE": str(exchange)}
     env.pop("SO3_GRADEBOOK_URL", None)
     env.pop("SO3_SANDBOX", None)  # the default: every submission runs in the sandbox
-    result = subprocess.run(
-        [sys.executable, "-m", "grader.course", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=600, env=env,
-    )  # fmt: skip
+    return env
+
+
+def instructor(shell: CourseShell, *args: str, exchange: Path) -> subprocess.CompletedProcess:
+    """``python -m grader.course ARGS`` in the course of ``shell`` (tests/batch.py: each
+    command a process of its own, forked from one Python that imported the grader once)."""
+    result = shell.run(*args, env=instructor_env(exchange))
     assert result.returncode == 0, f"{args} failed:\n{result.stdout}\n{result.stderr}"
     return result
 
@@ -229,11 +235,14 @@ def flow() -> Iterator[dict]:
     base = Path(tempfile.mkdtemp(prefix="grading-exchange-"))
     base.chmod(0o755)  # students reach their homes and the exchange through it
     students: list[Student] = []
+    shell: CourseShell | None = None
     try:
         exchange = base / "exchange"
         exchange.mkdir()
         exchange.chmod(0o1777)  # what nbgrader's docs ask of the exchange root
         course = copy_course(base / "course")
+        # the instructor's Python imports the grader while the accounts are made
+        shell = CourseShell(course, instructor_env(exchange), timeout=600)
         (base / "homes").mkdir()
         ada, bo = Student(ADA, base / "homes"), None
         students.append(ada)
@@ -253,7 +262,7 @@ def flow() -> Iterator[dict]:
             student.start()  # its Python imports nbgrader while the instructor releases
 
         def run(*args: str) -> subprocess.CompletedProcess:
-            return instructor(*args, cwd=course, exchange=exchange)
+            return instructor(shell, *args, exchange=exchange)
 
         out = {"release": run("release", ASSIGNMENT), "publish": run("publish", ASSIGNMENT)}
         source = nbformat.read(course / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", 4)
@@ -287,6 +296,8 @@ def flow() -> Iterator[dict]:
             "max_scores": max_scores,
         }
     finally:
+        if shell is not None:
+            shell.close()
         for student in students:
             student.remove()
         shutil.rmtree(base, ignore_errors=True)
