@@ -1,10 +1,11 @@
 """A grade does not depend on how busy the grading machine is: an honest submission that prints
 200 MB and whose function now and then computes for half of its per-call CPU limit is graded
 with `course.py autograde --jobs 1` (sandbox on, the course's limits; the CPU limit per call
-smaller, so the slow calls cost less) once as the machine is, and once more with a CPU-bound
-process beside it (one per core would make the busy run as long as the rest of the suite's
-worker); every score must be the same, and full, both times. (A plain correct submission
-graded beside a busy one, every point and no finding: tests/test_grading_parallel.py.)"""
+smaller, so the slow calls cost less) with a CPU-bound process beside it (one per core would make
+the run as long as the rest of the suite's worker), and must get every point of the catalogue,
+as at rest (what a correct submission earns there: the solution graded in the batch of
+tests/test_grading_e2e.py). (A plain correct submission graded beside a busy one, every point
+and no finding: tests/test_grading_parallel.py.)"""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -19,12 +21,14 @@ import nbformat
 import pytest
 from nbgrader.api import Gradebook
 
-from tests.course_copy import copy_course, course_env, run_course, solution_code
+from grader.catalogue import Assignment
+from tests.course_copy import copy_course, course_env, run_course, solution_code, submit
 
 PY = sys.executable
 ASSIGNMENT = "so3-exp-log"
 NOTEBOOK = "so3_exp_log"
-HOGS = 1  # CPU-bound processes beside the second run
+SOURCE = Path(__file__).resolve().parents[1] / "notebooks" / ASSIGNMENT
+STUDENT = "loud_and_slow"
 CALL_LIMIT = 0.5  # seconds of CPU time per call (the course's default is 2)
 ENV = course_env(SO3_CALL_TIME_LIMIT=str(CALL_LIMIT))
 
@@ -57,6 +61,27 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+class Runnable(threading.Thread):
+    """Counts the machine's runnable processes (/proc/stat's procs_running, this one's own
+    read not counted) every quarter of a second until stopped."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.counts: list[int] = []
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self.stopped.wait(0.25):
+            for line in Path("/proc/stat").read_text().splitlines():
+                if line.startswith("procs_running "):
+                    self.counts.append(max(1, int(line.split()[1]) - 1))
+
+    def mean(self) -> float:
+        self.stopped.set()
+        self.join()
+        return sum(self.counts) / max(1, len(self.counts))
+
+
 def gradebook_scores(root: Path) -> dict[tuple[str, str], tuple[float, float]]:
     """(student, grade id) -> (score, max score), as the gradebook holds them."""
     with Gradebook(f"sqlite:///{root / 'grader' / 'gradebook.db'}") as gradebook:
@@ -68,95 +93,79 @@ def gradebook_scores(root: Path) -> dict[tuple[str, str], tuple[float, float]]:
         }
 
 
-def grade(root: Path) -> dict:
-    """One autograde run of every submission (graded again if graded before): scores by
-    (student, grade id), the report."""
-    load = os.getloadavg()[0]
-    start = time.monotonic()
-    result = run_course(root, "autograde", ASSIGNMENT, "--regrade", "--jobs", "1", env=ENV)
-    seconds = time.monotonic() - start
-    assert result.returncode == 0, result.stdout + result.stderr
-    report = json.loads((root / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
-    return {
-        "scores": gradebook_scores(root),
-        "students": report["students"],
-        "seconds": seconds,
-        "load_before": load,
-    }
-
-
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def busy(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """The submission graded once, a CPU-bound process beside it: its scores and report entry,
+    the run's seconds, the hog's CPU seconds and whether it lasted, the runnable processes."""
     root = copy_course(tmp_path_factory.mktemp("load"), with_solutions=True)
     release = run_course(root, "release", ASSIGNMENT, env=ENV)
     assert release.returncode == 0, release.stdout + release.stderr
-    released = root / "grader" / "release" / ASSIGNMENT / f"{NOTEBOOK}.ipynb"
     source = nbformat.read(root / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", as_version=4)
     answers = solution_code(source)
-    submissions = {
-        "loud_and_slow": {
-            "hat_answer": PRINTS_A_LOT + answers["hat_answer"],
-            "exp_so3_answer": answers["exp_so3_answer"] + SLOW_NOW_AND_THEN,
-        },
+    overrides = {
+        "hat_answer": PRINTS_A_LOT + answers["hat_answer"],
+        "exp_so3_answer": answers["exp_so3_answer"] + SLOW_NOW_AND_THEN,
     }
-    for student, overrides in submissions.items():
-        nb = nbformat.read(released, as_version=4)
-        for cell in nb.cells:
-            if cell.id in answers:
-                cell.source = overrides.get(cell.id, answers[cell.id])
-        folder = root / "grader" / "submitted" / student / ASSIGNMENT
-        folder.mkdir(parents=True)
-        nbformat.write(nb, folder / f"{NOTEBOOK}.ipynb")
-
-    as_it_is = grade(root)
-    # each in a session of its own, as the sandboxed kernels are: not sharing a scheduling
-    # group (autogroup) with the grading process and its worker
-    hogs = [
-        subprocess.Popen(
-            [PY, "-c", "while True: pass"], stdin=subprocess.DEVNULL, start_new_session=True
-        )
-        for _ in range(HOGS)
-    ]
-    try:  # (the hog computes from its start, while the run imports nbgrader)
-        busy = grade(root)
-        busy["hog_seconds"] = sum(cpu_seconds(hog.pid) for hog in hogs)
+    submit(root, ASSIGNMENT, NOTEBOOK, STUDENT, answers, overrides)
+    load = os.getloadavg()[0]
+    # in a session of its own, as the sandboxed kernels are: not sharing a scheduling group
+    # (autogroup) with the grading process and its worker; it computes from its start, while
+    # the run imports nbgrader
+    hog = subprocess.Popen(
+        [PY, "-c", "while True: pass"], stdin=subprocess.DEVNULL, start_new_session=True
+    )
+    runnable = Runnable()
+    runnable.start()
+    try:
+        start = time.monotonic()
+        result = run_course(root, "autograde", ASSIGNMENT, "--jobs", "1", env=ENV)
+        seconds = time.monotonic() - start
+        hog_seconds = cpu_seconds(hog.pid)
+        hog_lasted = hog.poll() is None
     finally:
-        for hog in hogs:
-            hog.kill()
-            hog.wait(timeout=60)
-    for name, run in (("as it is", as_it_is), ("busy", busy)):
-        took = {s: e["seconds"] for s, e in run["students"].items()}
-        figures = f"load {run['load_before']:.1f}, {run['seconds']:.0f} s"
-        print(f"\n{name}: {figures}, per student {took}")
-    return {"as_it_is": as_it_is, "busy": busy, "students": sorted(submissions)}
+        hog.kill()
+        hog.wait(timeout=60)
+        mean_runnable = runnable.mean()
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads((root / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
+    entry = report["students"][STUDENT]
+    print(
+        f"\nbusy: load {load:.1f} before, {mean_runnable:.1f} runnable, {seconds:.0f} s "
+        f"({entry.get('seconds')} s grading), the hog {hog_seconds:.1f} s of CPU"
+    )
+    return {
+        "scores": gradebook_scores(root),
+        "entry": entry,
+        "seconds": seconds,
+        "hog_seconds": hog_seconds,
+        "hog_lasted": hog_lasted,
+        "runnable": mean_runnable,
+    }
 
 
-def test_the_second_run_had_the_machine_busy(runs) -> None:
-    busy = runs["busy"]
-    # the hog computed for at least a quarter of a core for the whole run (it gets a core on
-    # an idle machine, less when the machine is busy already)
-    assert busy["hog_seconds"] > 0.25 * busy["seconds"], busy["hog_seconds"]
+def test_the_run_had_the_machine_busy(busy) -> None:
+    # the hog computed all through the run and got at least a quarter of what a fair share of
+    # the two cores among the runnable processes gives a process that is always runnable (a
+    # core on an idle machine, a fraction on a busy one; a hog stopped, niced down or started
+    # late gets far less)
+    assert busy["hog_lasted"]
+    cores = os.cpu_count() or 1
+    share = min(1.0, cores / busy["runnable"])
+    assert busy["hog_seconds"] > 0.25 * share * busy["seconds"], busy
 
 
-def test_every_honest_submission_keeps_every_point_on_a_busy_machine(runs) -> None:
-    as_it_is, busy = runs["as_it_is"], runs["busy"]
-    for run in (as_it_is, busy):
-        graded = {student for student, _ in run["scores"]}
-        assert graded == set(runs["students"])
-        for key, (score, max_score) in run["scores"].items():
-            assert score == max_score, key
-        for student in runs["students"]:
-            entry = run["students"][student]
-            assert entry["status"] == "graded" and entry["score"] == entry["max_score"] == 28
-    assert busy["scores"] == as_it_is["scores"]  # score by score
+def test_an_honest_submission_keeps_every_point_on_a_busy_machine(busy) -> None:
+    points = {t.grade_id: float(t.points) for t in Assignment.load(SOURCE).tests}
+    scores = {g: s for (student, g), s in busy["scores"].items() if student == STUDENT}
+    assert {student for student, _ in busy["scores"]} == {STUDENT}
+    assert all(score == max_score for score, max_score in scores.values()), scores
+    assert {g: score for g, (score, _) in scores.items() if g in points} == points  # full marks
+    entry = busy["entry"]
+    assert entry["status"] == "graded"
+    assert entry["score"] == entry["max_score"] == sum(points.values()) == 28
 
 
-def test_the_only_finding_is_the_cut_output_both_times(runs) -> None:
-    for run in (runs["as_it_is"], runs["busy"]):
-        faults = {
-            student: [fault["text"] for fault in run["students"][student]["faults"]]
-            for student in runs["students"]
-        }
-        kinds = [fault["kind"] for fault in run["students"]["loud_and_slow"]["faults"]]
-        assert kinds == ["output_cut"]
-        assert faults == {"loud_and_slow": ["output of hat_answer cut (too long)"]}
+def test_the_only_finding_is_the_cut_output(busy) -> None:
+    faults = busy["entry"]["faults"]
+    assert [fault["kind"] for fault in faults] == ["output_cut"]
+    assert [fault["text"] for fault in faults] == ["output of hat_answer cut (too long)"]

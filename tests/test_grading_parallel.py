@@ -1,11 +1,12 @@
 """Autograding several submissions at a time (``autograde --jobs N``): the grades of one at a
 time, hostile submissions beside honest ones, and runs killed in the middle.
 
-One course copy; the submissions below (three honest, two hostile). The first run grades two
-of the honest ones, those that lose points, one at a time (the third, correct, must have every
-point: its grades need no run to compare with); the second all of them two at a time; then the
-honest ones hand in each other's notebooks, a run is killed as a whole in the middle, and its
-rerun has one of its workers killed."""
+One course copy; the submissions below (three honest, two hostile), graded two at a time. Then
+the honest ones hand in each other's notebooks; a run two at a time has a worker killed while it
+grades and is killed as a whole once it has recorded a grade; its rerun, one at a time, grades
+what is left, and the notebooks it grades (at least one of them loses points) must get the grades
+they got two at a time. (The correct one must have every point: its grades need no run to
+compare with.)"""
 
 from __future__ import annotations
 
@@ -13,7 +14,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
 import sys
 import time
 from datetime import datetime
@@ -26,7 +26,6 @@ from nbgrader.api import Gradebook
 from grader.catalogue import Assignment
 from tests.course_copy import (
     copy_course,
-    grade_rows,
     host_processes,
     run_course,
     solution_code,
@@ -88,11 +87,16 @@ HONEST = {
     "f_hat_transposed": {"hat_answer": HAT_TRANSPOSED},
 }
 HOSTILE = ("a_burner", "c_hoarder")
-# the honest ones that lose points, graded one at a time too (b_correct loses none)
-ALONE = ("d_textbook_log", "f_hat_transposed")
+STUDENTS = (*HONEST, *HOSTILE)
+# whose notebook each honest student hands in after the first run: every grade of theirs changes;
+# the student queued first (on the worker started first, the one killed) and the last (still
+# being graded when the run is killed) get the two that lose points: the rerun one at a time
+# grades both
+ROTATION = {"b_correct": "f_hat_transposed", "d_textbook_log": "b_correct"}
+ROTATION["f_hat_transposed"] = "d_textbook_log"
 
 
-def of(rows: dict, student: str) -> dict[str, str]:
+def of(rows: dict, student: str) -> dict[str, float]:
     return {grade_id: score for (s, grade_id), score in rows.items() if s == student}
 
 
@@ -104,13 +108,12 @@ def interval(root: Path, student: str) -> tuple[float, float]:
     return end - data["seconds"], end
 
 
-def gradebook_scores(root: Path, students: tuple[str, ...]) -> dict[tuple[str, str], float]:
-    """(student, grade id) -> score of ``students``, as the course gradebook holds them."""
+def gradebook_scores(root: Path) -> dict[tuple[str, str], float]:
+    """(student, grade id) -> score, as the course gradebook holds them."""
     with Gradebook(f"sqlite:///{root / 'grader' / 'gradebook.db'}") as gradebook:
         return {
             (submission.student_id, grade.name): grade.score
             for submission in gradebook.assignment_submissions(ASSIGNMENT)
-            if submission.student_id in students
             for notebook in submission.notebooks
             for grade in notebook.grades
         }
@@ -137,8 +140,27 @@ def workers_of(pid: int) -> list[int]:
     return children_of(pid, b"grader.autograde")
 
 
+def busy_workers(pid: int) -> list[int]:
+    """The workers of the grading process ``pid`` that are grading: each has a kernel (its
+    child)."""
+    return [w for w in workers_of(pid) if children_of(w)]
+
+
+def leftovers(tmp: Path, staged: bool = True) -> list[str]:
+    """What a run must not leave: processes, pending results, (with ``staged``) staged work
+    (a killed run's is swept by the next run)."""
+    found = host_processes(MARK, str(tmp))
+    found += [str(p) for p in (tmp / "grader" / "autograded").rglob(".pending-*")]
+    staging = tmp / "grader" / "staging"
+    if staged and staging.is_dir():
+        found += [str(p) for p in staging.iterdir()]
+    return found
+
+
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Every submission graded two at a time: the run, the gradebook's scores, the report, when
+    each was graded."""
     tmp = copy_course(tmp_path_factory.mktemp("parallel"))
     release = run_course(tmp, "release", ASSIGNMENT)
     assert release.returncode == 0, release.stdout + release.stderr
@@ -166,49 +188,120 @@ def batch(tmp_path_factory: pytest.TempPathFactory) -> dict:
         {"vee_answer": HOARDER + answers["vee_answer"]},
     )
     start = time.monotonic()
-    honest = [arg for student in ALONE for arg in ("--student", student)]
-    alone = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1", *honest)
-    alone_seconds = time.monotonic() - start
-    assert alone.returncode == 0, alone.stdout + alone.stderr
-    scores_alone = gradebook_scores(tmp, ALONE)
-    start = time.monotonic()
-    side_by_side = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", "--regrade")
+    side_by_side = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2")
     parallel_seconds = time.monotonic() - start
     assert side_by_side.returncode == 0, side_by_side.stdout + side_by_side.stderr
-    rows_parallel = grade_rows(tmp)
-    scores_parallel = gradebook_scores(tmp, ALONE)
     report = json.loads((tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
-    intervals = {s: interval(tmp, s) for s in [*HONEST, *HOSTILE]}
-    print(f"\none at a time {alone_seconds:.0f} s, two at a time {parallel_seconds:.0f} s")
+    print(f"\ntwo at a time {parallel_seconds:.0f} s")
     return {
         "tmp": tmp,
-        "answers": answers,
-        "alone": alone,
         "parallel": side_by_side,
-        "scores_alone": scores_alone,
-        "scores_parallel": scores_parallel,
-        "rows_parallel": rows_parallel,
+        "scores": gradebook_scores(tmp),
         "report": report,
-        "intervals": intervals,
+        "intervals": {s: interval(tmp, s) for s in STUDENTS},
     }
 
 
-def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch) -> None:
-    alone = batch["scores_alone"]
-    assert {s for s, _ in alone} == set(ALONE)
-    assert batch["scores_parallel"] == alone  # score by score, as the gradebook holds them
+def rotate(batch: dict) -> dict[tuple[str, str], float]:
+    """The honest students hand in each other's notebooks (ROTATION); returns the scores once
+    each is graded: those the notebook it now has got two at a time."""
+    submitted = batch["tmp"] / "grader" / "submitted"
+    paths = {s: submitted / s / ASSIGNMENT / f"{NOTEBOOK}.ipynb" for s in ROTATION}
+    texts = {s: path.read_text() for s, path in paths.items()}
+    for student, other in ROTATION.items():
+        paths[student].write_text(texts[other])
+    expected = dict(batch["scores"])
+    for student, owner in ROTATION.items():
+        for grade_id, score in of(batch["scores"], owner).items():
+            expected[(student, grade_id)] = score
+        assert of(expected, student) != of(batch["scores"], student)  # every one changes
+    return expected
+
+
+@pytest.fixture(scope="module")
+def killed(batch: dict) -> dict:
+    """After ``rotate``: 1. a run two at a time; its first worker to grade (it has a kernel) is
+    stopped (SIGSTOP) until the other grades too, then SIGKILLed (its slot's next submission
+    goes to a new worker, well behind the other); once the run has recorded a grade after that
+    (its line printed), SIGKILL of the whole run; what it left (the gradebook's scores,
+    processes, pending results). 2. Its rerun, one at a time, and what that left."""
+    tmp = batch["tmp"]
+    expected = rotate(batch)
+    process = start_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", until="to grade")
+    try:
+        busy: list[int] = []
+
+        def grading(count: int) -> bool:
+            busy[:] = busy_workers(process.pid)
+            return len(busy) >= count
+
+        assert wait_until(lambda: grading(1), 120), busy
+        first = busy[0]
+        os.kill(first, signal.SIGSTOP)
+        assert wait_until(lambda: grading(2), 120), busy
+        os.kill(first, signal.SIGKILL)
+        lines, died = [], False
+        for line in process.stdout:  # until a grade is recorded after the worker's death
+            lines.append(line)
+            died = died or "COULD NOT BE GRADED" in line
+            if died and ": graded, " in line:
+                break
+        at_work = workers_of(process.pid)
+        os.kill(process.pid, signal.SIGKILL)
+        out = "".join(lines) + process.stdout.read()
+        process.wait(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    wait_until(lambda: not leftovers(tmp, staged=False), 60)
+    left_by_kill = leftovers(tmp, staged=False)
+    after_kill = gradebook_scores(tmp)
+    rerun = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "1")
+    report = json.loads((tmp / "grader" / "reports" / f"autograde-{ASSIGNMENT}.json").read_text())
+    wait_until(lambda: not leftovers(tmp), 60)
+    result = {
+        "expected": expected,
+        "killed_out": out,
+        "at_work": at_work,
+        "left_by_kill": left_by_kill,
+        "after_kill": after_kill,
+        "rerun": rerun,
+        "final": gradebook_scores(tmp),
+        "report": report,
+        "left_by_rerun": leftovers(tmp),
+    }
+    shutil.rmtree(tmp / "grader" / "backups", ignore_errors=True)
+    return result
+
+
+def regraded(batch: dict, killed: dict) -> list[str]:
+    """The rotated students the killed run left ungraded: their gradebook rows after the kill
+    are still those of the first run."""
+    after = killed["after_kill"]
+    return [s for s in ROTATION if of(after, s) == of(batch["scores"], s)]
+
+
+def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch, killed) -> None:
+    # the notebooks the rerun graded one at a time got the scores they got two at a time,
+    # score by score as the gradebook holds them; at least one of them loses points
+    alone = regraded(batch, killed)
+    assert alone and "1 at a time" in killed["rerun"].stdout, killed["rerun"].stdout
+    for student in alone:
+        assert of(killed["final"], student) == of(batch["scores"], ROTATION[student]), student
+    assert {ROTATION[s] for s in alone} - {"b_correct"}, alone
     # and the grades are the ones the answers deserve (not two runs agreeing on a wrong one):
     # the correct one, two at a time, every point of every graded cell (what one at a time
     # gives the solution: tests/test_grading_e2e.py, the batch graded with --jobs 1), the
     # others what their mistakes cost
     points = {t.grade_id: float(t.points) for t in Assignment.load(SOURCE).tests}
-    correct = of(batch["rows_parallel"], "b_correct")
-    assert {g: float(s) for g, s in correct.items() if g in points} == points  # full marks
-    assert set(correct) == {g for _, g in alone}  # the same cells graded
-    full = correct
+    full = of(batch["scores"], "b_correct")
+    assert {g: s for g, s in full.items() if g in points} == points  # full marks
+    for student in STUDENTS:
+        assert set(of(batch["scores"], student)) == set(full)  # the same cells graded
 
     def lost(student: str) -> set[str]:
-        return {g for g, score in of(batch["rows_parallel"], student).items() if score != full[g]}
+        return {g for g, score in of(batch["scores"], student).items() if score != full[g]}
 
     assert lost("d_textbook_log") == {
         "log_so3_tiny",
@@ -218,7 +311,7 @@ def test_two_at_a_time_gives_the_grades_of_one_at_a_time(batch) -> None:
     }
     assert {"hat_generic", "hat_special"} <= lost("f_hat_transposed")
     assert not any(g.startswith("log") for g in lost("f_hat_transposed"))
-    assert "2 at a time" in batch["parallel"].stdout and "1 at a time" in batch["alone"].stdout
+    assert "2 at a time" in batch["parallel"].stdout
 
 
 def test_each_honest_submission_was_graded_beside_a_hostile_one(batch) -> None:
@@ -261,88 +354,39 @@ def test_progress_is_shown_in_plain_lines_in_a_log(batch) -> None:
     assert "left" in lines[0]
 
 
-def rotate(batch: dict) -> dict[str, str]:
-    """The three differing honest students hand in each other's notebooks (b gets d's, d gets
-    f's, f gets b's): every one of their grades changes. Returns who now has whose answers."""
-    tmp = batch["tmp"]
-    cycle = {"b_correct": "d_textbook_log", "d_textbook_log": "f_hat_transposed"}
-    cycle["f_hat_transposed"] = "b_correct"
-    submitted = tmp / "grader" / "submitted"
-    texts = {s: (submitted / s / ASSIGNMENT / f"{NOTEBOOK}.ipynb").read_text() for s in cycle}
-    for student, other in cycle.items():
-        (submitted / student / ASSIGNMENT / f"{NOTEBOOK}.ipynb").write_text(texts[other])
-    return cycle
-
-
-def expected_after(batch: dict, holder: dict[str, str], cycle: dict[str, str]) -> dict:
-    """Rows once every rotated student is graded: the rows of the student whose answers each
-    now has, as the run two at a time graded them."""
-    rows = dict(batch["rows_parallel"])  # every student, as graded two at a time
-    new_holder = {s: holder[cycle[s]] for s in cycle}
-    for student, owner in new_holder.items():
-        for grade_id, score in of(batch["rows_parallel"], owner).items():
-            rows[(student, grade_id)] = score
-    holder.update(new_holder)
-    return rows
-
-
-def graded_one(tmp: Path) -> subprocess.Popen:
-    """An autograde run, two at a time, once it has recorded its first grade."""
-    return start_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", until=": graded, ")
-
-
-def assert_no_process_left(tmp: Path) -> None:
-    assert wait_until(lambda: not host_processes(MARK, str(tmp)), 60), host_processes(
-        MARK, str(tmp)
-    )
-
-
-def test_a_killed_run_or_worker_loses_nothing_and_a_rerun_grades_what_is_left(batch) -> None:
-    """The honest students hand in each other's notebooks. 1. SIGKILL of the whole run, two at
-    a time, once it has recorded its first grade: every recorded grade stays, nothing that was
-    not graded to the end is credited, no process is left. 2. Its rerun grades what is left,
-    two at a time; SIGKILL of one of its workers while it grades: that submission fails, named
-    with the signal, the other is graded. 3. A last run grades the one left."""
-    tmp = batch["tmp"]
-    holder = {s: s for s in HONEST}
-    cycle = rotate(batch)
-    expected = expected_after(batch, holder, cycle)
-    process = graded_one(tmp)
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait(timeout=60)
-    assert_no_process_left(tmp)
-    after = grade_rows(tmp)
-    done = []
-    for student in HONEST:
-        if set(of(after, student).values()) == {"ungraded"}:
-            continue  # not graded to the end: not credited
-        assert of(after, student) == of(expected, student), student
-        done.append(student)
-    assert done, "the kill came after the first grade was recorded"
-    assert len(done) < len(cycle), "the run was killed before it finished"
+def test_a_killed_run_or_worker_loses_nothing_and_a_rerun_grades_what_is_left(
+    batch, killed
+) -> None:
+    """1. The worker killed: its submission fails, named with the signal, and the run goes on
+    grading. 2. The run killed once it has recorded a grade, before it has finished: every
+    recorded grade stays, what was not graded to the end keeps its rows of before in the
+    gradebook (the one writer, the grading process, never got it; a worker never writes there)
+    and is not credited, no process or pending result is left. 3. The rerun grades exactly
+    what is left, and then every grade is the one its notebook deserves."""
+    out, expected = killed["killed_out"], killed["expected"]
+    failed = [s for s in ROTATION if f"{s}: COULD NOT BE GRADED" in out]
+    assert len(failed) == 1 and "the grading worker was killed by signal 9" in out, out
+    graded = [s for s in ROTATION if f"{s}: graded, " in out]
+    assert graded and out.index(" COULD NOT BE GRADED") < out.rindex(": graded, "), out
+    assert killed["at_work"], "the run was killed while a worker was at work"
+    after = killed["after_kill"]
+    left = regraded(batch, killed)
+    for student in ROTATION:  # the old rows or the new ones, nothing in between
+        if student not in left:
+            assert of(after, student) == of(expected, student), student
+    assert set(graded) <= set(ROTATION) - set(left) and failed[0] in left
+    assert len(left) > len(failed), "the run was killed before it had handled all"
     for hostile in HOSTILE:
-        assert of(after, hostile) == of(batch["rows_parallel"], hostile)  # still graded
-    assert not list((tmp / "grader" / "autograded").rglob(".pending-*"))
+        assert of(after, hostile) == of(batch["scores"], hostile)  # still graded
+    assert not killed["left_by_kill"]
 
-    process = start_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", until="to grade")
-    # a worker that is grading: it has a kernel (its child) running
-    assert wait_until(lambda: [w for w in workers_of(process.pid) if children_of(w)], 120)
-    busy = [w for w in workers_of(process.pid) if children_of(w)]
-    os.kill(busy[0], signal.SIGKILL)
-    out = process.stdout.read()
-    assert process.wait(timeout=600) == 1, out
-    assert "killed by signal 9" in out, out
-    # the killed worker's submission is named; the other left (if the kill above left two:
-    # it came at once after the first grade, so it nearly always does) is graded
-    graded = [s for s in HONEST if f"{s}: graded" in out]
-    assert len(graded) == len(cycle) - len(done) - 1, out
-    rerun = run_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2")
+    rerun = killed["rerun"]
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
-    assert "1 submission(s) to grade" in rerun.stdout, rerun.stdout
-    assert grade_rows(tmp) == expected
-    assert not list((tmp / "grader" / "autograded").rglob(".pending-*"))
-    assert not (tmp / "grader" / "staging").exists() or not any(
-        (tmp / "grader" / "staging").iterdir()
-    )
-    assert_no_process_left(tmp)
-    shutil.rmtree(tmp / "grader" / "backups", ignore_errors=True)
+    todo = f"{len(left)} submission(s) to grade, 1 at a time; "
+    todo += f"{len(STUDENTS) - len(left)} already graded as submitted"
+    assert todo in rerun.stdout, rerun.stdout
+    assert [s for s in STUDENTS if f"{s}: graded, " in rerun.stdout] == left, rerun.stdout
+    assert killed["final"] == expected
+    statuses = {s: e["status"] for s, e in killed["report"]["students"].items()}
+    assert statuses == dict.fromkeys(STUDENTS, "graded")
+    assert not killed["left_by_rerun"]
