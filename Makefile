@@ -76,8 +76,11 @@ BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(
 # jcache and jupyter-book import nbformat's validator, hence jsonschema, which compiles the grammars
 # of rfc3987-syntax at import (seconds per process) for two string formats nothing here checks; run
 # with that name taken, as grader/__init__.py does, jsonschema leaves those formats unchecked.
-BOOK_RUN := $(PY) -c "import runpy, sys; sys.modules['rfc3987_syntax'] = None; sys.argv.pop(0); \
-  runpy.run_path(sys.argv[0], run_name='__main__')"
+# OPENBLAS_NUM_THREADS=1: the kernels (two at a time, one per core) run OpenBLAS on one thread;
+# with its default thread pool each small matrix product (SciPy's expm of a 4 x 4 matrix, ...)
+# wakes threads that compete with the other kernel, tens of times slower on a busy machine.
+BOOK_RUN := OPENBLAS_NUM_THREADS=1 $(PY) -c "import runpy, sys; sys.modules['rfc3987_syntax'] = None; \
+  sys.argv.pop(0); runpy.run_path(sys.argv[0], run_name='__main__')"
 
 book: $(STAMP)
 	@mkdir -p $(BOOK_CACHE)

@@ -13,6 +13,7 @@ folder), its namespace emptied (``%reset -f``) before each notebook: the imports
 from __future__ import annotations
 
 import ast
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -119,7 +120,8 @@ def read_notebook(name: str) -> nbformat.NotebookNode:
 def kernel() -> Iterator[BlockingKernelClient]:
     """A python3 kernel in the notebook folder, for the mutation tests of this process."""
     manager = KernelManager(kernel_name="python3")
-    manager.start_kernel(cwd=str(NOTEBOOK_DIR))
+    # OpenBLAS on one thread, as in the book build (Makefile): small products wake no thread pool
+    manager.start_kernel(cwd=str(NOTEBOOK_DIR), env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     client = manager.client()
     client.start_channels()
     try:
