@@ -156,14 +156,19 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (folder / "data.txt").write_text("submitted\n")
     # the course's test helpers, as nbgrader copies them beside the notebook
     shutil.copy(REPO / "grader" / "kernel" / "grading.py", folder / "grading.py")
+    # the notebook being graded, which imports SymPy (the startup file imports it at once)
+    notebook = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import sympy as sp")])
+    nbformat.write(notebook, folder / "so3_exp_log.ipynb")
     return folder
 
 
 @pytest.fixture(scope="module")
 def kernel(sandbox_config: Config, workdir: Path) -> Iterator[Kernel]:
-    """One sandboxed kernel shared by the tests that do not kill it."""
+    """One sandboxed kernel shared by the tests that do not kill it; its first cell is
+    ``NAMESPACE_PROBE`` (what it printed is ``first``)."""
     session = Kernel(sandbox_config, workdir)
     with session.client.setup_kernel():
+        session.first = session.run(NAMESPACE_PROBE)
         yield session
 
 
@@ -774,6 +779,8 @@ def test_scipy_is_hidden_numpy_sympy_mpmath_ipython_are_not(kernel: Kernel) -> N
     for name, code in attempts.items():
         out, error = kernel.run(code)
         assert error == "ImportError", name
+    # ipykernel's debugger (UNUSED_PACKAGES) too; breakpoint() does nothing, as it did with it.
+    assert kernel.run("print(breakpoint())\nimport debugpy") == ("None\n", "ImportError")
     out, error = kernel.run(
         "import importlib.metadata as md, numpy, sympy, mpmath, IPython\n"
         "print(numpy.__version__ == md.version('numpy'))\n"
@@ -1171,6 +1178,20 @@ def test_startup_file_blocks_sympy_and_mpmath_matrix_functions(limited: Kernel) 
     assert lines[15] == "left []"
     out, error = limited.run(f"open({_launch_module().STARTUP_PATH!r}, 'a')")
     assert error in {"OSError", "PermissionError"}  # mounted read-only
+
+
+def test_a_notebook_that_imports_sympy_has_it_blocked_from_the_start(kernel: Kernel) -> None:
+    """The shared kernel's working folder holds the notebook being graded, which imports SymPy:
+    the startup file imported (and blocked) SymPy and mpmath before the first cell, while the
+    kernel started, and still left nothing in the user namespace."""
+    out, error = kernel.first
+    assert error is None, out
+    assert out.splitlines() == [
+        "[]",
+        "Automatically created module for IPython interactive environment False [True, True]",
+    ]
+    out, error = kernel.run("import sympy\nsympy.Matrix([[0, -1], [1, 0]]).exp()")
+    assert error == "RuntimeError"
 
 
 SHORTCUT_ANSWERS = {

@@ -6,7 +6,9 @@
 # user namespace right after the shell is made, before the kernel answers any request.
 #
 # SymPy and mpmath are blocked when they are imported, not here: importing them costs about
-# 0.8 s of CPU time, which a notebook that never imports them does not pay. A finder first on
+# 0.5 s of CPU time, which a notebook that never imports them does not pay (when a notebook of
+# the working folder, the one being graded, imports them, they are imported here, through the
+# finder: at the kernel's start that costs less than in a cell). A finder first on
 # sys.meta_path hands out their top-level packages with a loader that, once the package has
 # run (every import path goes through it: `import sympy`, `from sympy.matrices.matrixbase import
 # MatrixBase`, importlib.import_module, another module importing it, a reload, a fresh import
@@ -32,8 +34,9 @@
 # grading slower.
 #
 # If anything here fails, or the block cannot be applied to SymPy or mpmath when they are
-# imported (another version of the library, or its import failed), the kernel exits (status 3)
-# instead of running without the block. Nothing is left in the user namespace; the functions
+# imported (another version of the library), the kernel exits (status 3) instead of running
+# without the block; when the library's own import fails, what of it was loaded is blocked and
+# the import raises as usual. Nothing is left in the user namespace; the functions
 # here run with globals of their own (only the builtins), so names that the notebook defines
 # (`type`, `len` ...) do not reach them.
 #
@@ -130,6 +133,8 @@ def _grader_sandbox_block_shortcuts() -> None:
         ),
     }
 
+    loading: set[str] = set()  # the libraries whose package runs through this file's loader
+
     def block_library(library: str, package) -> None:
         # The block of one library, whose top-level package has just run (or ran before).
         for module_name, class_name, names_of, label_of in classes[library]:
@@ -148,7 +153,8 @@ def _grader_sandbox_block_shortcuts() -> None:
             for name in calculus:
                 if module is not None and name in vars(module):
                     setattr(module, name, getattr(mp, name))
-        gc.collect()
+        if not loading:  # (mpmath imported by SymPy: once SymPy is blocked too)
+            gc.collect()
 
     def block_loaded(library: str) -> None:
         # The library's own import failed: what of it is loaded already is blocked all the same.
@@ -156,8 +162,6 @@ def _grader_sandbox_block_shortcuts() -> None:
             owner = getattr(sys.modules.get(module_name), class_name, None)
             if owner is not None:
                 block(owner, names_of(owner), label_of)
-
-    loading: set[str] = set()  # the libraries whose package runs through this file's loader
 
     def blocking(library: str, exec_module):
         def run(module) -> None:
@@ -230,6 +234,18 @@ def _grader_sandbox_block_shortcuts() -> None:
     for library in ("mpmath", "sympy"):  # imported before this file ran
         if library in sys.modules:
             block_library(library, sys.modules[library])
+    # The notebook in the working folder (the one being graded) imports them: they are imported
+    # now, through the finder, while the kernel starts, which costs less than in its cell.
+    for entry in os.scandir("."):
+        if entry.name.endswith(".ipynb") and entry.is_file():
+            try:
+                with open(entry.path, "rb") as notebook:
+                    text = notebook.read(1 << 24)
+            except OSError:
+                continue
+            for library in ("mpmath", "sympy"):
+                if f"import {library}".encode() in text or f"from {library}".encode() in text:
+                    importlib.import_module(library)
 
 
 def _grader_sandbox_cap_output() -> None:

@@ -20,11 +20,12 @@ What the kernel gets (see README.md for what this does and does not guarantee):
   (``GRADER_SANDBOX_SCRATCH_BYTES``, ``GRADER_SANDBOX_SCRATCH_FILES``), mounted in a mount
   namespace of the launcher's own, so the host's disk never holds what the kernel writes and
   the scratch vanishes with the launcher, even when it is killed;
-- the packages of ``HIDDEN_PACKAGES`` (SciPy) covered by read-only stubs: importing them raises
-  ImportError, whichever copy (virtual environment, base interpreter, /usr) is on the path;
-- ``kernel_startup.py``, run before any cell: SymPy's Matrix.exp/log and Quaternion and
-  mpmath's matrix functions (expm, logm...) raise RuntimeError (SymPy and mpmath cannot be
-  hidden: the exercise uses SymPy's matrix algebra);
+- the packages of ``HIDDEN_PACKAGES`` (SciPy) and ``UNUSED_PACKAGES`` (debugpy) covered by
+  read-only stubs: importing them raises ImportError, whichever copy (virtual environment,
+  base interpreter, /usr) is on the path;
+- ``kernel_startup.py``, run before any cell: once the kernel imports them, SymPy's
+  Matrix.exp/log and Quaternion and mpmath's matrix functions (expm, logm...) raise
+  RuntimeError (SymPy and mpmath cannot be hidden: the exercise uses SymPy's matrix algebra);
 - a copy of its working directory in the scratch, bound read-write at the original path; the
   original folder is never written; the files of ``READONLY_FILES`` in it (the course's test
   helpers ``grading.py`` and the inputs of the graded tests) are mounted read-only;
@@ -49,7 +50,7 @@ that the kernel can write, together), ``GRADER_SANDBOX_COPY_MAX_BYTES`` [256 MiB
 ``GRADER_SANDBOX_LOG_BYTES`` [1 MiB], ``GRADER_SANDBOX_WALL_SECONDS`` [1200],
 ``GRADER_SANDBOX_OUTPUT_CHARS`` [1000000] (characters of output per cell),
 ``GRADER_SANDBOX_UID`` (only when run as root; default 2000000000 + pid of this launcher),
-``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides nothing),
+``GRADER_SANDBOX_HIDE`` [scipy] (comma-separated import names; empty hides none of them),
 ``GRADER_SANDBOX_READONLY`` [grading.py,grading-inputs.npz] (comma-separated file names),
 ``GRADER_SANDBOX_TOTAL_MEMORY_BYTES`` [= GRADER_SANDBOX_MEMORY_BYTES] and
 ``GRADER_SANDBOX_PIDS`` [NPROC + 8] (the kernel's cgroup), ``GRADER_SANDBOX_CGROUP`` [auto]
@@ -93,6 +94,10 @@ MIB = 1024**2
 # copy that the kernel could reach (the virtual environment, the base interpreter, Debian's and
 # /usr/local's dist-packages) is covered by a read-only stub; GRADER_SANDBOX_HIDE overrides it.
 HIDDEN_PACKAGES = ("scipy",)
+# Hidden the same way, whatever GRADER_SANDBOX_HIDE says: what the kernel would import at every
+# start without using it, ipykernel's debugger (debugpy, about 0.1 s of CPU time; kernel.json
+# turns the debugger off). With it, breakpoint() did nothing: PYTHONBREAKPOINT=0 keeps it so.
+UNUSED_PACKAGES = ("debugpy",)
 # Files of the working directory that the kernel may read but not change: the test helpers
 # released beside every notebook and the inputs the grader writes for the graded tests.
 READONLY_FILES = ("grading.py", "grading-inputs.npz")
@@ -657,6 +662,8 @@ def build_command(
         "OMP_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
         "MALLOC_ARENA_MAX": "2",
+        # breakpoint() does nothing, as with ipykernel's debugger (UNUSED_PACKAGES).
+        "PYTHONBREAKPOINT": "0",
         # ipykernel's pipe for the output of forked children is a TCP socket, which the seccomp
         # filter forbids; it says so at every start.
         "PYTHONWARNINGS": "ignore:Couldn't bind IOPub Pipe",
@@ -926,7 +933,7 @@ def _run(connection_file: Path, extra: list[str], running: list[subprocess.Popen
     _end_with_parent()
     bwrap = _tool("bwrap")
     limits = limits_from_env()
-    hidden_names = hidden_from_env()
+    hidden_names = tuple(dict.fromkeys(hidden_from_env() + UNUSED_PACKAGES))
     info = read_connection(connection_file)
     workdir = Path.cwd().resolve()
     check_workdir(workdir)
