@@ -358,29 +358,33 @@ def test_process_count_is_capped(limited: Kernel) -> None:
     assert len(pids_in_namespace_of(pid)) == before
 
 
-@pytest.mark.parametrize("now", [False, True], ids=["shutdown", "kill"])
-def test_children_are_killed_with_the_kernel(
-    sandbox_config: Config, tmp_path: Path, now: bool
-) -> None:
+def start_child(session: Kernel) -> str:
+    """Start, from the kernel, a process in a session of its own that would sleep for 1000 s;
+    return the marker on its command line, once the host sees it."""
     marker = f"sandbox-child-{uuid.uuid4().hex}"
+    out, error = session.run(
+        "import subprocess, sys\n"
+        "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(1000)', "
+        f"{marker!r}], start_new_session=True)\n"
+        "print(child.pid)"
+    )
+    assert error is None, out
+    assert wait_until(lambda: len(host_pids(marker)) == 1)  # visible from the host
+    return marker
+
+
+def test_children_are_killed_with_the_kernel(sandbox_config: Config, tmp_path: Path) -> None:
+    """A kernel killed as jupyter_client kills one that does not stop: its children, the
+    launcher and the kernel end. (At a shutdown: the scratch test's kernel.)"""
     session = Kernel(sandbox_config, tmp_path)
     with session.client.setup_kernel():
         launcher = session.launcher
         pid = kernel_host_pid(session)
-        out, error = session.run(
-            "import subprocess, sys\n"
-            "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(1000)', "
-            f"{marker!r}], start_new_session=True)\n"
-            "print(child.pid)"
-        )
-        assert error is None
-        assert wait_until(lambda: len(host_pids(marker)) == 1)  # visible from the host
-        if now:
-            # What jupyter_client does when a kernel does not stop: SIGKILL to its process group.
-            os.killpg(session.launcher.pid, signal.SIGKILL)
-            assert wait_until(lambda: session.launcher.poll() is not None)
+        marker = start_child(session)
+        # What jupyter_client does when a kernel does not stop: SIGKILL to its process group.
+        os.killpg(session.launcher.pid, signal.SIGKILL)
+        assert wait_until(lambda: session.launcher.poll() is not None)
     assert wait_until(lambda: not host_pids(marker))
-    # the launcher and the kernel end too, when the kernel is shut down as when it is killed
     assert launcher.wait(timeout=30) is not None
     assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
 
@@ -648,7 +652,9 @@ def test_the_scratch_bounds_what_the_kernel_writes_in_all(
     one tmpfs of 512 MiB and 10000 files, seen by its launcher only: files under the per-file
     limit are refused at 512 MiB in all, empty files at 10000; the host's disk holds none of
     it, the kernel lives on, the launcher records both findings (and the output it dropped
-    from the kernel's standard error), and nothing is left once the kernel has ended."""
+    from the kernel's standard error), and nothing is left once the kernel has been shut down:
+    neither the scratch nor its children (one, in a session of its own), the launcher or the
+    kernel."""
     launch = _launch_module()
     limits = launch.limits_from_env()
     assert (limits["scratch"], limits["scratch_files"]) == (512 * 2**20, 10_000)
@@ -656,6 +662,8 @@ def test_the_scratch_bounds_what_the_kernel_writes_in_all(
     session = Kernel(sandbox_config, tmp_path, timeout=120)
     with session.client.setup_kernel():
         launcher = session.launcher
+        pid = kernel_host_pid(session)
+        marker = start_child(session)
         info = session.client.km.get_connection_info()
         links = [f"{info['ip']}-{info[name]}" for name in info if name.endswith("_port")]
         assert len(links) == 5 and all(os.path.islink(link) for link in links)
@@ -698,7 +706,9 @@ def test_the_scratch_bounds_what_the_kernel_writes_in_all(
 
         out, error = session.run(LOUD_STDERR)
         assert (out, error) == ("alive\n", None)
+    assert wait_until(lambda: not host_pids(marker))
     assert launcher.wait(timeout=30) is not None
+    assert wait_until(lambda: not Path(f"/proc/{pid}").exists())
     err = capfd.readouterr().err
     assert 2**20 - 2**16 < err.count("e" * 1000) * 1000 <= 2**20
     findings = json.loads(status_file.read_text())["findings"]
