@@ -361,13 +361,22 @@ def test_feedback_shows_the_messages_but_no_hidden_test_or_expected_value(
 
 
 PASSES, FAILS = "Success! Your notebook passes all the tests.", "VALIDATION FAILED"
+# nbgrader's own command line (what the ``nbgrader`` script runs), the name rfc3987_syntax
+# taken first as grader/__init__.py takes it: jsonschema (imported by nbformat) then does not
+# compile that package's grammars at import (seconds, for string formats nothing here checks)
+NBGRADER = """import sys
+sys.modules.setdefault("rfc3987_syntax", None)
+from nbgrader.apps.nbgraderapp import main
+sys.argv[0] = "nbgrader"
+sys.exit(main())
+"""
 
 
 def test_students_validate_with_nbgrader(batch, tmp_path) -> None:
-    """``nbgrader validate`` as a student runs it, beside the released grading.py: the solution
-    of every assignment passes, the released notebook as it is (ONE's) fails. One call for
-    them all: nbgrader prints the result of each notebook in the order given."""
-    nbgrader = str(Path(PY).parent / "nbgrader")
+    """``nbgrader validate`` as a student runs it (nbgrader's command line), beside the
+    released grading.py: the solution of every assignment passes, the released notebook as it
+    is (ONE's) fails. One call for them all: nbgrader prints the result of each notebook in
+    the order given."""
     cases = [(name, FULL, PASSES) for name in NAMES] + [(ONE, BLANK, FAILS)]
     notebooks = []
     for name, student, _ in cases:
@@ -381,7 +390,7 @@ def test_students_validate_with_nbgrader(batch, tmp_path) -> None:
         shutil.copy(released / "grading.py", folder)  # released beside it
         notebooks.append(str(folder / notebook))
     result = subprocess.run(
-        [nbgrader, "validate", *notebooks],
+        [PY, "-c", NBGRADER, "validate", *notebooks],
         cwd=tmp_path,
         capture_output=True,
         text=True,

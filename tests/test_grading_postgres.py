@@ -11,18 +11,16 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from nbgrader.dbutil import _temp_alembic_ini
 
 from tests.assignments import ASSIGNMENTS
-from tests.batch import BATCH_SETTINGS, BROKEN, BUGGY, FULL, Batch
-from tests.course_copy import copy_course, course_env, run_course
+from tests.batch import BATCH_SETTINGS, BROKEN, BUGGY, FULL, Batch, CourseShell
+from tests.course_copy import copy_course, course_env
 from tests.postgres import SERVER_USER, PostgresMissingError, running_cluster, server_binaries
 
-PY = sys.executable
 ASSIGNMENT = ASSIGNMENTS[0].name  # one assignment is enough: the gradebook is the same code
 STUDENTS = (BROKEN, BUGGY, FULL)  # graded again into PostgreSQL
 # what --shard K/2 grades (every second of the sorted students): broken_json fails, full is
@@ -107,16 +105,18 @@ def test_without_postgresql_the_fixture_says_what_to_install(tmp_path: Path) -> 
 # -- a part of the shared batch graded into PostgreSQL, by two processes at once ---------------
 
 
-def run(*args: str, cwd: Path, url: str) -> subprocess.CompletedProcess:
-    """``python -m grader.course ARGS`` in ``cwd`` with the gradebook at ``url``."""
-    return run_course(cwd, *args, env=course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS))
+def on_postgres(url: str) -> dict[str, str]:
+    """The environment of the course's commands with the gradebook at ``url``."""
+    return course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS)
 
 
-def copy_part(batch: Batch, course: Path, url: str, students: tuple[str, ...]) -> dict:
-    """A course copy in ``course`` with gradebook ``url``: the first assignment released, and the
-    submissions of ``students`` to it taken from the shared batch."""
-    copy_course(course, assignments=(ASSIGNMENT,))
-    runs = {"release": run("release", ASSIGNMENT, cwd=course, url=url)}
+def copy_part(
+    batch: Batch, shell: CourseShell, url: str, students: tuple[str, ...]
+) -> dict[str, subprocess.CompletedProcess]:
+    """The course copy of ``shell`` with gradebook ``url``: the first assignment released, and
+    the submissions of ``students`` to it taken from the shared batch."""
+    course = shell.root
+    runs = {"release": shell.run("release", ASSIGNMENT, env=on_postgres(url))}
     assert runs["release"].returncode == 0, runs["release"].stderr
     for student in students:
         shutil.copytree(
@@ -141,38 +141,25 @@ def batch_rows(batch: Batch, name: str, students: tuple[str, ...]) -> list[dict]
     return [r for r in rows if r["assignment"] == ASSIGNMENT and r[key] in students]
 
 
-def shards(course: Path, url: str) -> list[subprocess.CompletedProcess]:
+def shards(shell: CourseShell, url: str) -> list[subprocess.CompletedProcess]:
     """``autograde --shard 1/2`` and ``--shard 2/2`` started at the same time (as two machines
-    sharing the course folder would), both with the gradebook at ``url``."""
-    env = course_env(SO3_GRADEBOOK_URL=url, **BATCH_SETTINGS)
-    command = [PY, "-m", "grader.course", "autograde", ASSIGNMENT, "--jobs", "1", "--shard"]
-    processes = [
-        subprocess.Popen(
-            [*command, f"{k}/2"],
-            cwd=course,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=env,
-        )
-        for k in (1, 2)
-    ]
-    outs = [process.communicate(timeout=600)[0] for process in processes]
-    return [
-        subprocess.CompletedProcess(process.args, process.returncode, out, "")
-        for process, out in zip(processes, outs, strict=True)
-    ]
+    sharing the course folder would), both with the gradebook at ``url`` (the output of each:
+    stdout and stderr as one stream)."""
+    command = ("autograde", ASSIGNMENT, "--jobs", "1", "--shard")
+    return shell.run_all(*[(*command, f"{k}/2") for k in (1, 2)], env=on_postgres(url), merge=True)
 
 
 @pytest.fixture(scope="module")
 def graded(batch, tmp_path_factory, postgres_cluster) -> dict:
     """STUDENTS of the shared batch graded again, into PostgreSQL, by two grading processes
-    at once (SHARDS), and exported."""
+    at once (SHARDS), and exported (the course's commands in one course shell, each its own
+    process: tests/batch.py)."""
     url = postgres_cluster.create_database("gradebook")
-    course = tmp_path_factory.mktemp("postgres")
-    runs = copy_part(batch, course, url, STUDENTS)
-    runs["autograde"] = shards(course, url)
-    runs["grades"] = run("grades", ASSIGNMENT, cwd=course, url=url)
+    course = copy_course(tmp_path_factory.mktemp("postgres"), assignments=(ASSIGNMENT,))
+    with CourseShell(course, course_env()) as shell:
+        runs = copy_part(batch, shell, url, STUDENTS)
+        runs["autograde"] = shards(shell, url)
+        runs["grades"] = shell.run("grades", ASSIGNMENT, env=on_postgres(url))
     return {"course": course, "runs": runs, "url": url, **read_csvs(course)}
 
 
