@@ -25,7 +25,9 @@ What a blank notebook and the twin's own helpers earn does not depend on the san
 end-to-end tests judge them on every assignment in this process, through the grader's own
 judging (``grader.selfcheck``). ``absent`` is a student of the gradebook who submitted nothing
 (and so are ``blank`` and ``buggy_twin`` on the other assignments). One ``autograde --jobs 1``
-grades it all, then ``feedback`` and ``grades`` run. The scores each submission must get are
+grades it all, then ``feedback`` and ``grades`` run: each ``python -m grader.course`` command
+a process of its own, forked from one Python of the course copy (``CourseShell``, which the
+PostgreSQL and exchange tests use too). The scores each submission must get are
 worked out here from the catalogue's points, the cell order and the mistake's ``loses``, never
 from a grading run (``Course.expected``).
 """
