@@ -141,9 +141,10 @@ def workers_of(pid: int) -> list[int]:
 
 
 def busy_workers(pid: int) -> list[int]:
-    """The workers of the grading process ``pid`` that are grading: each has a kernel (its
-    child)."""
-    return [w for w in workers_of(pid) if children_of(w)]
+    """The workers of the grading process ``pid`` that are grading: each has a kernel running
+    in its sandbox (the sandbox's launcher, the worker's child, has started it: the launcher
+    is past its start, when it arranges to end with its worker)."""
+    return [w for w in workers_of(pid) if any(children_of(k) for k in children_of(w))]
 
 
 def leftovers(tmp: Path, staged: bool = True) -> list[str]:
@@ -220,11 +221,12 @@ def rotate(batch: dict) -> dict[tuple[str, str], float]:
 
 @pytest.fixture(scope="module")
 def killed(batch: dict) -> dict:
-    """After ``rotate``: 1. a run two at a time; its first worker to grade (it has a kernel) is
+    """After ``rotate``: 1. a run two at a time; its first worker to grade (its kernel runs) is
     stopped (SIGSTOP) until the other grades too, then SIGKILLed (its slot's next submission
     goes to a new worker, well behind the other); once the run has recorded a grade after that
-    (its line printed), SIGKILL of the whole run; what it left (the gradebook's scores,
-    processes, pending results). 2. Its rerun, one at a time, and what that left."""
+    (its line printed) and that next submission is being graded (its kernel runs), SIGKILL of
+    the whole run; what it left (the gradebook's scores, processes, pending results). 2. Its
+    rerun, one at a time, and what that left."""
     tmp = batch["tmp"]
     expected = rotate(batch)
     process = start_course(tmp, "autograde", ASSIGNMENT, "--jobs", "2", until="to grade")
@@ -235,10 +237,10 @@ def killed(batch: dict) -> dict:
             busy[:] = busy_workers(process.pid)
             return len(busy) >= count
 
-        assert wait_until(lambda: grading(1), 120), busy
+        assert wait_until(lambda: grading(1), 300), busy
         first = busy[0]
         os.kill(first, signal.SIGSTOP)
-        assert wait_until(lambda: grading(2), 120), busy
+        assert wait_until(lambda: grading(2), 300), busy
         os.kill(first, signal.SIGKILL)
         lines, died = [], False
         for line in process.stdout:  # until a grade is recorded after the worker's death
@@ -246,7 +248,8 @@ def killed(batch: dict) -> dict:
             died = died or "COULD NOT BE GRADED" in line
             if died and ": graded, " in line:
                 break
-        at_work = workers_of(process.pid)
+        wait_until(lambda: grading(1), 300)
+        at_work = list(busy)
         os.kill(process.pid, signal.SIGKILL)
         out = "".join(lines) + process.stdout.read()
         process.wait(timeout=60)
@@ -368,7 +371,7 @@ def test_a_killed_run_or_worker_loses_nothing_and_a_rerun_grades_what_is_left(
     assert len(failed) == 1 and "the grading worker was killed by signal 9" in out, out
     graded = [s for s in ROTATION if f"{s}: graded, " in out]
     assert graded and out.index(" COULD NOT BE GRADED") < out.rindex(": graded, "), out
-    assert killed["at_work"], "the run was killed while a worker was at work"
+    assert killed["at_work"], "the run was killed while a submission was being graded"
     after = killed["after_kill"]
     left = regraded(batch, killed)
     for student in ROTATION:  # the old rows or the new ones, nothing in between
