@@ -62,10 +62,10 @@ debs:
 # BOOK_OUT: where _build/ goes (jupyter-book's --path-output). The timeout is _config.yml's.
 BOOK_OUT   ?= .
 BOOK_CACHE := $(BOOK_OUT)/_build/.jupyter_cache
-# They are added, and so executed, in this order; jupyter-cache hands them to the two workers four
-# at a time, so the longest (BOOK_FIRST, by their execution seconds) go first and the rest follow by
-# their number of code cells: the build does not end with a long notebook running alone. A page
-# without a code cell is left out (there is nothing to execute; book/_ext/cached_notebooks.py
+# They are added, and so executed, in this order, handed to the two workers one at a time
+# (book/_ext/book_tool.py): the longest (BOOK_FIRST, by their execution seconds) go first and the
+# rest follow by their number of code cells: the build does not end with a long notebook alone.
+# A page without a code cell is left out (there is nothing to execute; book/_ext/cached_notebooks.py
 # starts no kernel for it in the build either). A new page needs no entry here.
 BOOK_FIRST := $(addprefix notebooks/derivations/,09-jacobians-adjoint.md 01-hat-map-and-lemma.md) \
   book/exercises.md book/calculus.md notebooks/derivations/11-se3-calculus.md \
@@ -73,14 +73,13 @@ BOOK_FIRST := $(addprefix notebooks/derivations/,09-jacobians-adjoint.md 01-hat-
 BOOK_REST := $(filter-out $(BOOK_FIRST) %/README.md,$(wildcard book/*.md notebooks/derivations/*.md))
 BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(BOOK_REST) | grep -v ':0$$' | sort -t: -k2,2nr -s | cut -d: -f1)
 
-# jcache and jupyter-book import nbformat's validator, hence jsonschema, which compiles the grammars
-# of rfc3987-syntax at import (seconds per process) for two string formats nothing here checks; run
-# with that name taken, as grader/__init__.py does, jsonschema leaves those formats unchecked.
-# OPENBLAS_NUM_THREADS=1: the kernels (two at a time, one per core) run OpenBLAS on one thread;
+# jcache and jupyter-book run through book/_ext/book_tool.py: without compiling the grammars of
+# rfc3987-syntax at import (seconds per process, for two string formats nothing here checks), and
+# with the executor's pool handing out one notebook at a time (in the order above). With
+# OPENBLAS_NUM_THREADS=1 the kernels (two at a time, one per core) run OpenBLAS on one thread:
 # with its default thread pool each small matrix product (SciPy's expm of a 4 x 4 matrix, ...)
 # wakes threads that compete with the other kernel, tens of times slower on a busy machine.
-BOOK_RUN := OPENBLAS_NUM_THREADS=1 $(PY) -c "import runpy, sys; sys.modules['rfc3987_syntax'] = None; \
-  sys.argv.pop(0); runpy.run_path(sys.argv[0], run_name='__main__')"
+BOOK_RUN := OPENBLAS_NUM_THREADS=1 $(PY) book/_ext/book_tool.py
 
 book: $(STAMP)
 	@mkdir -p $(BOOK_CACHE)
