@@ -226,6 +226,16 @@ def test_code_runs_numpy_and_sympy_import(kernel: Kernel) -> None:
     assert out.split() == ["10", "1"]
 
 
+def test_names_the_notebook_defines_do_not_reach_the_startup_file(kernel: Kernel) -> None:
+    """The startup file's output cap and import hook run with globals of their own: a notebook
+    that defines `len`, `isinstance` or `type` still prints, and still imports."""
+    out, error = kernel.run(
+        "len = isinstance = type = getattr = None\nimport colorsys\nprint('still printing')\n"
+        "del len, isinstance, type, getattr"
+    )
+    assert (out, error) == ("still printing\n", None)
+
+
 def test_solutions_are_not_importable(kernel: Kernel) -> None:
     on_host = subprocess.run([sys.executable, "-c", "import solutions"], cwd=REPO, timeout=60)
     assert on_host.returncode == 0  # importable from the repository on the host ...
