@@ -124,6 +124,7 @@ c.JupyterHub.services = [
         "user": INSTRUCTORS[0],
         "cwd": str(COURSE.parent),
         "oauth_no_confirm": True,
+        "timeout": 90,  # as a server's start_timeout: the hub waits for it before it answers
         "environment": {
             **COMMON,
             **INSTRUCTOR_ENV,

@@ -2,20 +2,24 @@
 
 Root makes the accounts (an instructor and two students, each with a password, the students in
 the hub's student group) and starts the hub with `make hub`; everything else runs as the
-account it belongs to. The instructor, as itself, releases and publishes so3-exp-log. Each
-student logs in on the hub's login page (PAM), opens the Assignments tab of its JupyterLab,
-fetches the assignment, puts its answers into the notebook by writing the file through its
-own server (the contents API, with the page's session), opens the notebook, runs *Validate*
-from the notebook's toolbar and reads the result in the dialog, and clicks *Submit* (bo twice:
-first the notebook as fetched, then its work). The instructor, as itself, collects and
-autogrades in the sandbox, logs in to the formgrader service, sees both submissions with the
-scores the answers must get, finds that the formgrader's autograde button refuses (pointing to
-`make autograde`), and returns the feedback; each student clicks *Fetch Feedback* and opens its
-page, whose math renders. A student reaches neither the formgrader nor the other student's
-server, through the browser or the API; its server runs as itself. A screenshot of each step
-goes to tests/artifacts/hub/ (book/deployment.md shows copies of some, from
-book/_static/deployment/). `make hub-stop` and the removal of the accounts run also on failure,
-and no process of the accounts may be left.
+account it belongs to. The instructor, as itself, releases and publishes so3-exp-log (while the
+hub starts). Each student logs in on the hub's login page (PAM), opens the Assignments tab of
+its JupyterLab, fetches the assignment, puts its answers into the notebook by writing the file
+through its own server (the contents API, with the page's session), opens the notebook, runs
+*Validate* from the notebook's toolbar and reads the result in the dialog, and clicks *Submit*
+(bo twice: first the notebook as fetched, then its work); the two students work side by side,
+each step clicked in both pages before either is waited for. The instructor logs in to the
+formgrader service (while the students validate), collects and autogrades in the sandbox as
+itself, sees both submissions with the scores the answers must get, finds that the
+formgrader's autograde button and feedback buttons refuse (pointing to `make autograde` and
+`make feedback`) and write nothing, and returns the feedback (`make grades` runs meanwhile);
+each student clicks *Fetch Feedback* and opens its page, whose math renders. A student reaches
+neither the formgrader nor the other student's server, through the browser or the API, nor the
+course's folders as itself (tried while the instructor grades); its server runs as itself. A
+screenshot of each step goes to tests/artifacts/hub/ (book/deployment.md shows copies of some,
+from book/_static/deployment/), with the commands' output (commands.log) and the time each step
+ended (steps.log). `make hub-stop` and the removal of the accounts run also on failure, and no
+process of the accounts may be left.
 """
 
 from __future__ import annotations
@@ -30,8 +34,10 @@ import signal
 import socket
 import subprocess
 import tempfile
-from collections.abc import Iterator
-from dataclasses import dataclass
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
@@ -149,6 +155,9 @@ class Account:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+        deadline = time.monotonic() + 30
+        while self.processes() and time.monotonic() < deadline:  # userdel refuses until gone
+            time.sleep(0.1)
         subprocess.run(["userdel", self.name], capture_output=True, timeout=60, check=False)
         return left
 
@@ -180,6 +189,18 @@ class Hub:
     students: dict[str, Account]
     state: Path
     log: list[str]
+    out: dict[str, str] = field(default_factory=dict)  # each instructor command's output
+    steps: list[str] = field(default_factory=list)
+    started: float = field(default_factory=time.monotonic)
+
+    def step(self, name: str) -> None:
+        """Note the time a step ended (steps.log among the artifacts: where the time goes)."""
+        self.steps.append(f"{time.monotonic() - self.started:6.1f} s  {name}")
+
+    def release(self) -> None:
+        """``make release`` and ``make publish``, as the instructor."""
+        self.out["release"] = self.instructor_runs("release")
+        self.out["publish"] = self.instructor_runs("publish")
 
     def instructor_runs(self, command: str, *options: str) -> str:
         """``python -m grader.course <command> so3-exp-log [options]`` (what ``make <command>``
@@ -189,6 +210,7 @@ class Hub:
             "-m", "grader.course", command, ASSIGNMENT, *options, cwd=self.course, env=env
         )
         self.log.append(f"$ make {command}\n{result.stdout}{result.stderr}")
+        self.step(f"make {command}")
         return result.stdout
 
 
@@ -209,6 +231,7 @@ def hub() -> Iterator[Hub]:
     base.chmod(0o755)
     accounts: list[Account] = []
     env: dict[str, str] = {}
+    hub = None
     grouped = False
     try:
         exchange = base / "exchange"
@@ -232,22 +255,33 @@ def hub() -> Iterator[Hub]:
             "SO3_EXCHANGE": str(exchange),
             "SO3_HUB_SHOW_CLOSED": "1",  # this machine's Python lies under /root
         }
-        started = make("hub", f"HUB_PORT={port}", env=env)
-        assert started.returncode == 0, f"make hub:\n{started.stdout}\n{started.stderr}"
-        yield Hub(
+        hub = Hub(
             url=f"http://127.0.0.1:{port}", base=base, course=course, exchange=exchange,
             instructor=instructor, students={a.name: a for a in accounts[1:]},
-            state=base / "state", log=[started.stdout],
+            state=base / "state", log=[],
         )  # fmt: skip
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            # the instructor releases and publishes while the hub starts (neither needs the other)
+            released = pool.submit(hub.release)
+            started = make("hub", f"HUB_PORT={port}", env=env)
+            hub.step("make hub")
+            released.result()
+        hub.log.insert(0, started.stdout)
+        assert started.returncode == 0, f"make hub:\n{started.stdout}\n{started.stderr}"
+        yield hub
     finally:
         stopped = make("hub-stop", env=env) if env else None
         left = {a.name: a.remove() for a in accounts}
         if grouped:
             subprocess.run(["groupdel", STUDENTS], capture_output=True, timeout=60, check=False)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
         log = base / "state" / "hub.log"
         if log.is_file():
-            ARTIFACTS.mkdir(parents=True, exist_ok=True)
             shutil.copy(log, ARTIFACTS / "hub.log")
+        if hub is not None:
+            hub.step("make hub-stop, the accounts removed")
+            (ARTIFACTS / "commands.log").write_text("\n".join(hub.log))
+            (ARTIFACTS / "steps.log").write_text("\n".join(hub.steps) + "\n")
         shutil.rmtree(base, ignore_errors=True)
         assert stopped is None or stopped.returncode == 0, stopped.stderr
         assert not any(left.values()), f"processes left after make hub-stop: {left}"
@@ -286,37 +320,19 @@ def submitted_rows(page: Page) -> object:
     return page.locator("#submitted_assignments_list").get_by_text(stamp)
 
 
-def submit(page: Page, times: int) -> None:
-    """Click Submit in the Assignments tab; then ``times`` submissions are listed."""
+def submit(page: Page) -> None:
+    """Click Submit in the Assignments tab (``submitted`` waits for the listing)."""
     fetched_row(page).get_by_role("button", name="Submit").first.click()
+
+
+def submitted(page: Page, times: int) -> None:
+    """Then ``times`` submissions are listed."""
     expect(submitted_rows(page)).to_have_count(times, timeout=WAIT_MS)
 
 
-def validate(page: Page, name: str) -> str:
-    """Validate from the notebook's toolbar; the text of the result dialog."""
-    page.locator(".validate-button").first.click()
-    dialog = page.locator(".jp-Dialog")
-    expect(dialog).to_be_visible(timeout=WAIT_MS)
-    text = dialog.inner_text()
-    shot(page, f"{name}-validate")
-    dialog.get_by_role("button").last.click()
-    return text
-
-
-def student_works(page: Page, hub: Hub, student: Account, answers: dict, submits: int) -> str:
-    """(Logged in:) fetch, answer, validate, submit (``submits`` times, the first one blank if
-    twice): the validation's text."""
-    name = LABEL[student.name]
-    page.wait_for_url(re.compile(rf"/user/{student.name}/lab"), timeout=WAIT_MS)
-    expect(page.get_by_text("Nbgrader", exact=True)).to_be_visible(timeout=WAIT_MS)
-    shot(page, f"{name}-lab")
-    open_assignments(page)
-    released = page.locator("#released_assignments_list .list_item").filter(has_text=ASSIGNMENT)
-    released.get_by_role("button", name="Fetch").click()
-    expect(fetched_row(page)).to_have_count(1, timeout=WAIT_MS)
-    shot(page, f"{name}-fetched")
-    if submits == 2:
-        submit(page, 1)  # the notebook as fetched
+def write_answers(page: Page, student: Account, answers: dict) -> None:
+    """The answers into the fetched notebook through the student's own server, then the
+    notebook opened from the Assignments tab (its kernel starts)."""
     base = f"/user/{student.name}/"
     written, status = page.evaluate(
         WRITE_ANSWERS, [base, f"{ASSIGNMENT}/{NOTEBOOK}.ipynb", answers]
@@ -325,21 +341,71 @@ def student_works(page: Page, hub: Hub, student: Account, answers: dict, submits
     fetched_row(page).get_by_text(ASSIGNMENT).first.click()  # its notebooks
     link = page.locator("#fetched_assignments_list").get_by_text(NOTEBOOK, exact=True).first
     link.click()
-    expect(page.locator(".validate-button").first).to_be_visible(timeout=WAIT_MS)
-    shot(page, f"{name}-notebook")
-    text = validate(page, name)
-    open_assignments(page)
-    submit(page, submits)
-    shot(page, f"{name}-submitted")
+
+
+def validated(page: Page, name: str) -> str:
+    """(Validate clicked in the notebook's toolbar:) the text of the result dialog, closed."""
+    dialog = page.locator(".jp-Dialog")
+    expect(dialog).to_be_visible(timeout=WAIT_MS)
+    text = dialog.inner_text()
+    shot(page, f"{name}-validate")
+    dialog.get_by_role("button").last.click()
     return text
 
 
-def feedback_page(page: Page, hub: Hub, student: Account) -> dict:
-    """Fetch Feedback in the Assignments tab, then the page it brought, through the server."""
+def students_work(
+    pages: dict[str, Page], hub: Hub, answers: dict[str, dict], meanwhile: Callable[[], None]
+) -> dict[str, str]:
+    """(Logged in:) each student fetches, answers, validates and submits, bo twice (first the
+    notebook as fetched); the two side by side, each step clicked in both pages before either
+    is waited for (``meanwhile`` runs while their servers validate). The validations' texts."""
+    students = {name: hub.students[name] for name in pages}
+    for name, page in pages.items():
+        page.wait_for_url(re.compile(rf"/user/{name}/lab"), timeout=WAIT_MS)
+        expect(page.get_by_text("Nbgrader", exact=True)).to_be_visible(timeout=WAIT_MS)
+        shot(page, f"{LABEL[name]}-lab")
+    hub.step("both JupyterLabs loaded")
+    for page in pages.values():
+        open_assignments(page)
+        released = page.locator("#released_assignments_list .list_item").filter(has_text=ASSIGNMENT)
+        released.get_by_role("button", name="Fetch").click()
+    for name, page in pages.items():
+        expect(fetched_row(page)).to_have_count(1, timeout=WAIT_MS)
+        shot(page, f"{LABEL[name]}-fetched")
+    hub.step("both fetched")
+    submit(pages[BO])  # the notebook as fetched
+    write_answers(pages[ADA], students[ADA], answers[ADA])
+    submitted(pages[BO], 1)
+    write_answers(pages[BO], students[BO], answers[BO])
+    for name, page in pages.items():
+        expect(page.locator(".validate-button").first).to_be_visible(timeout=WAIT_MS)
+        shot(page, f"{LABEL[name]}-notebook")
+    hub.step("both notebooks open")
+    for page in pages.values():
+        page.locator(".validate-button").first.click()
+    meanwhile()
+    texts = {name: validated(page, LABEL[name]) for name, page in pages.items()}
+    hub.step("both validated")
+    for page in pages.values():
+        open_assignments(page)
+        submit(page)
+    for name, page in pages.items():
+        submitted(page, {ADA: 1, BO: 2}[name])
+        shot(page, f"{LABEL[name]}-submitted")
+    hub.step("both submitted")
+    return texts
+
+
+def fetch_feedback(page: Page) -> None:
+    """Click Fetch Feedback in the Assignments tab."""
     open_assignments(page)
     page.locator("#submitted_assignments_list").get_by_role(
         "button", name="Fetch Feedback"
     ).first.click()
+
+
+def open_feedback(page: Page, hub: Hub, student: Account) -> Page:
+    """(Fetch Feedback clicked:) the page it brought, opened through the server."""
     expect(page.get_by_text("(view feedback)")).to_have_count(1, timeout=WAIT_MS)
     shot(page, f"{LABEL[student.name]}-feedback-fetched")
     pages = sorted((student.home / ASSIGNMENT / "feedback").glob(f"*/{NOTEBOOK}.html"))
@@ -347,12 +413,49 @@ def feedback_page(page: Page, hub: Hub, student: Account) -> dict:
     relative = pages[0].relative_to(student.home).as_posix()
     view = page.context.new_page()
     view.goto(f"{hub.url}/user/{student.name}/files/{relative}")
+    return view
+
+
+def feedback_read(view: Page, student: Account) -> dict:
+    """The feedback page once its math is typeset: what MathJax did and the page's text."""
     view.wait_for_function(MATH_READY_JS, timeout=WAIT_MS)
     found = view.evaluate(MATH_JS)
     found["text"] = view.inner_text("body")
     shot(view, f"{LABEL[student.name]}-feedback")
     view.close()
     return found
+
+
+def refused_to_a_student(page: Page, hub: Hub) -> None:
+    """What a student (ada, in a page of its session) cannot reach, through the browser and
+    through the API: the formgrader, the other student's server, a folder outside its own."""
+    page.goto(hub.url + FORMGRADER)
+    expect(page.locator("body")).to_contain_text("403", timeout=WAIT_MS)
+    shot(page, "student-formgrader-refused")
+    api = f"{hub.url}{FORMGRADER}/api/submissions/{ASSIGNMENT}"
+    assert page.evaluate(STATUS_OF, api) == 403
+    theirs = f"{hub.url}/user/{BO}/api/contents/{ASSIGNMENT}/{NOTEBOOK}.ipynb"
+    assert page.evaluate(STATUS_OF, theirs) == 403
+    page.goto(f"{hub.url}/user/{BO}/lab")
+    expect(page.locator("body")).to_contain_text("403", timeout=WAIT_MS)
+    outside = f"{hub.url}/user/{ADA}/api/contents/..%2F{BO}"
+    assert page.evaluate(STATUS_OF, outside) in (400, 403, 404)
+
+
+def closed_to_a_student(hub: Hub) -> None:
+    """Through Unix permissions, as the student itself (a kernel or a terminal could): the
+    course's folders, the other's home and the exchange's inbound cannot be listed."""
+    closed = [hub.course / "grader", hub.course / "solutions", hub.course / "notebooks",
+              hub.students[BO].home, hub.exchange / COURSE_ID / "inbound"]  # fmt: skip
+    ada = hub.students[ADA]
+    found = ada.run("-c", PROBE, cwd=ada.home, env={}, stdin=json.dumps([str(p) for p in closed]))
+    assert set(json.loads(found.stdout).values()) == {"PermissionError"}, found.stdout
+
+
+def formgrader_log_in(page: Page, hub: Hub, path: str) -> None:
+    """The instructor logs in to the formgrader's page ``path`` (through the hub's OAuth)."""
+    log_in(page, hub, hub.instructor, next_path=path)
+    page.wait_for_url(re.compile(re.escape(path)), timeout=WAIT_MS)
 
 
 def expected_score(lost: list[str]) -> tuple[float, float]:
@@ -371,16 +474,12 @@ def expected_score(lost: list[str]) -> tuple[float, float]:
 
 
 def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
-    out = {
-        "release": hub.instructor_runs("release"),
-        "publish": hub.instructor_runs("publish"),
-    }
+    out = hub.out  # release and publish ran while the hub started
     assert f"published {ASSIGNMENT} into" in out["publish"]
     source = nbformat.read(hub.course / "notebooks" / ASSIGNMENT / f"{NOTEBOOK}.ipynb", 4)
     answers = solution_code(source)
     bug = {**answers, **MISTAKES[BUG].answers}
-    ada, bo = hub.students[ADA], hub.students[BO]
-    with sync_playwright() as p:
+    with sync_playwright() as p, ThreadPoolExecutor(max_workers=2) as pool:
         browser: Browser = p.chromium.launch(
             executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
         )
@@ -388,23 +487,35 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
             pages = {name: browser.new_context(viewport=VIEW).new_page() for name in (ADA, BO)}
             for name in (ADA, BO):  # both spawn at once
                 log_in(pages[name], hub, hub.students[name], name=f"{LABEL[name]}-login")
-            validated = {
-                ADA: student_works(pages[ADA], hub, ada, answers, submits=1),
-                BO: student_works(pages[BO], hub, bo, bug, submits=2),
-            }
-            assert "Success! Your notebook passes all the tests." in validated[ADA], validated
-            assert "Success!" not in validated[BO] and "failed" in validated[BO], validated
+            teacher = browser.new_context(viewport=VIEW).new_page()
+            submissions = FORMGRADER + "/manage_submissions/" + ASSIGNMENT
+            validations = students_work(
+                pages, hub, {ADA: answers, BO: bug},
+                meanwhile=lambda: formgrader_log_in(teacher, hub, submissions),
+            )  # fmt: skip
+            assert "Success! Your notebook passes all the tests." in validations[ADA], validations
+            assert "Success!" not in validations[BO] and "failed" in validations[BO], validations
 
-            # the instructor, as itself: collect, autograde in the sandbox
-            out["collect"] = hub.instructor_runs("collect")
-            out["autograde"] = hub.instructor_runs("autograde", "--jobs", "1")
+            # the instructor, as itself: collect, autograde in the sandbox; meanwhile a student
+            # tries what it may not reach
+            def grade() -> None:
+                out["collect"] = hub.instructor_runs("collect")
+                out["autograde"] = hub.instructor_runs("autograde", "--jobs", "2")
+
+            graded_now = pool.submit(grade)
+            probed = pool.submit(closed_to_a_student, hub)
+            refused = pages[ADA].context.new_page()
+            refused_to_a_student(refused, hub)
+            refused.close()
+            hub.step("a student refused")
+            graded_now.result()
+            probed.result()
             assert f"{ADA}: collected" in out["collect"] and f"{BO}: collected" in out["collect"]
             assert "sandbox: on" in out["autograde"]
             assert "graded 2 of 2 submissions" in out["autograde"], out["autograde"]
+            grades = pool.submit(hub.instructor_runs, "grades")  # it only reads the gradebook
 
-            teacher = browser.new_context(viewport=VIEW).new_page()
-            log_in(teacher, hub, hub.instructor, next_path=FORMGRADER + "/manage_submissions/"
-                   + ASSIGNMENT)  # fmt: skip
+            teacher.goto(hub.url + submissions)  # logged in while the students validated
             rows = teacher.locator("#main-table tr")
             expect(rows).to_have_count(2, timeout=WAIT_MS)
             shot(teacher, "formgrader-submissions")
@@ -442,43 +553,27 @@ def test_the_course_on_a_hub_in_a_browser(hub: Hub) -> None:
                 assert answer["success"] is False, (route, answer)
                 assert f"make feedback ASSIGNMENT={ASSIGNMENT}" in answer["log"], answer
             assert not list((hub.course / "grader" / "feedback").glob(f"*/{ASSIGNMENT}/*.html"))
+            hub.step("the formgrader refused")
             out["feedback"] = hub.instructor_runs("feedback")
             out["return"] = hub.instructor_runs("return-feedback")
-            out["grades"] = hub.instructor_runs("grades")
             for name in (ADA, BO):
                 assert f"{name}: feedback returned" in out["return"], out["return"]
 
+            for name in (ADA, BO):
+                fetch_feedback(pages[name])
+            views = {name: open_feedback(pages[name], hub, hub.students[name]) for name in pages}
             for name, lost in [(ADA, []), (BO, sorted(MISTAKES[BUG].loses))]:
-                found = feedback_page(pages[name], hub, hub.students[name])
-                assert found["typeset"] > 0 and str(found["version"]).startswith("3.")
+                found = feedback_read(views[name], hub.students[name])
+                assert found["typeset"] > 0 and str(found["version"]).startswith("3."), found
                 score, total = expected_score(lost)
                 points = re.search(rf"{NOTEBOOK}: ([\d.]+) of ([\d.]+) points", found["text"])
                 assert points, found["text"][:400]
                 assert (float(points[1]), float(points[2])) == (score, total), name
-
-            # what a student cannot reach, through the browser and through the API
-            page = pages[ADA]
-            page.goto(hub.url + FORMGRADER)
-            expect(page.locator("body")).to_contain_text("403", timeout=WAIT_MS)
-            shot(page, "student-formgrader-refused")
-            api = f"{hub.url}{FORMGRADER}/api/submissions/{ASSIGNMENT}"
-            assert page.evaluate(STATUS_OF, api) == 403
-            theirs = f"{hub.url}/user/{BO}/api/contents/{ASSIGNMENT}/{NOTEBOOK}.ipynb"
-            assert page.evaluate(STATUS_OF, theirs) == 403
-            page.goto(f"{hub.url}/user/{BO}/lab")
-            expect(page.locator("body")).to_contain_text("403", timeout=WAIT_MS)
-            outside = f"{hub.url}/user/{ADA}/api/contents/..%2F{BO}"
-            assert page.evaluate(STATUS_OF, outside) in (400, 403, 404)
+            hub.step("both read their feedback")
+            out["grades"] = grades.result()
         finally:
             browser.close()
-    # and through Unix permissions, as the student itself (a kernel or a terminal could)
-    closed = [hub.course / "grader", hub.course / "solutions", hub.course / "notebooks",
-              hub.students[BO].home, hub.exchange / COURSE_ID / "inbound"]  # fmt: skip
-    ada = hub.students[ADA]
-    found = ada.run("-c", PROBE, cwd=ada.home, env={}, stdin=json.dumps([str(p) for p in closed]))
-    assert set(json.loads(found.stdout).values()) == {"PermissionError"}, found.stdout
     for name, student in hub.students.items():  # each server runs as its user
         servers = [pid for pid in student.processes() if b"jupyterhub-singleuser" in
                    Path(f"/proc/{pid}/cmdline").read_bytes()]  # fmt: skip
         assert servers, name
-    (ARTIFACTS / "commands.log").write_text("\n".join(hub.log))
