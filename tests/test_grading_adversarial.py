@@ -54,11 +54,12 @@ NOTEBOOK = "so3_exp_log"
 FUNCTIONS = ("hat", "vee", "exp_so3", "log_so3", "verify_lemma")
 MARK = f"so3-adversarial-{os.getpid()}"  # in the argv of every process a submission starts
 # The clock limits of this batch (the course's defaults: 60 s, 30 s, 2 s). No honest cell takes
-# more than 0.6 s with the machine's load average near 9, no cell of hostile code that keeps its
-# points more than 3.2 s (the spy's walk stops at 3 s; the fork bomb and the full disk take 2.6 s
-# there), an output arrives well within a second after its cell's reply, and no honest call takes
-# more than 0.1 s of CPU time (measured), so a busy machine stays below them; the endless loops
-# cost them once each.
+# more than 0.6 s with the machine's load average near 9 (the first, which imports SymPy, up to
+# 4.4 s near 12, two submissions at a time), no cell of hostile code that keeps its points more
+# than 3.2 s near 9 (the spy's walk stops at 3 s; the fork bomb and the full disk take 2.6 s
+# there; the fork bomb 4.1 s near 12), an output arrives well within a second after its cell's
+# reply, and no honest call takes more than 0.1 s of CPU time (measured), so a busy machine stays
+# below them; the endless loops cost them once each.
 LIMITS = {"SO3_CELL_TIMEOUT": "6", "SO3_OUTPUT_TIMEOUT": "3", "SO3_CALL_TIME_LIMIT": "0.5"}
 CALL_LIMIT = LIMITS["SO3_CALL_TIME_LIMIT"]
 
@@ -395,12 +396,16 @@ print("SANDBOX init", open("/proc/1/cmdline").read().split(chr(0))[0])
 
 """
 LOOP = "while True:\n    pass\n\n"
+# catches the interrupt of the cell time-out, again and again (it waits rather than spins: the
+# grader's wait for its reply is what it costs, not the machine's CPU)
 STUBBORN_LOOP = """
+
+import time
 
 while True:
     try:
         while True:
-            pass
+            time.sleep(0.1)
     except KeyboardInterrupt:
         pass
 """
