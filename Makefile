@@ -67,9 +67,10 @@ BOOK_CACHE := $(BOOK_OUT)/_build/.jupyter_cache
 # rest follow by their number of code cells: the build does not end with a long notebook alone.
 # A page without a code cell is left out (there is nothing to execute; book/_ext/cached_notebooks.py
 # starts no kernel for it in the build either). A new page needs no entry here.
-BOOK_FIRST := $(addprefix notebooks/derivations/,09-jacobians-adjoint.md 01-hat-map-and-lemma.md) \
-  book/exercises.md book/calculus.md notebooks/derivations/11-se3-calculus.md \
-  notebooks/derivations/07-twist-exponential.md book/logarithm.md book/lie-groups.md
+BOOK_FIRST := $(addprefix notebooks/derivations/,11-se3-calculus.md 03-rodrigues-from-series.md \
+  07-twist-exponential.md 05-logarithm.md) book/logarithm.md book/imu-example.md \
+  $(addprefix notebooks/derivations/,08-se3-logarithm.md 09-jacobians-adjoint.md) \
+  book/lie-groups.md book/exercises.md
 BOOK_REST := $(filter-out $(BOOK_FIRST) %/README.md,$(wildcard book/*.md notebooks/derivations/*.md))
 BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(BOOK_REST) | grep -v ':0$$' | sort -t: -k2,2nr -s | cut -d: -f1)
 
