@@ -131,6 +131,10 @@ def start() -> int:
             return 1
         aside = Path(tempfile.mkdtemp(prefix="so3-hub-"))  # outside every closed folder
         command = namespace(command, closed, aside)
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        # started where SIGINT is ignored (in the background of a script, under nohup): the hub
+        # and the servers would inherit that and each stop only after the spawner's 10 s wait
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # children: the default
     with LOG.open("ab") as log:
         hub = subprocess.Popen(
             command, cwd=STATE, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
