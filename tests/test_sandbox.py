@@ -543,6 +543,34 @@ def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, de
         shutil.rmtree(runtime, ignore_errors=True)
 
 
+def test_a_launcher_whose_grading_process_died_before_it_ran_starts_nothing(
+    tmp_path: Path,
+) -> None:
+    """The process that launched the kernel (jupyter_client's ``JPY_PARENT_PID``) is gone when
+    the launcher starts (so its parent is another): it says so and starts no sandbox."""
+    runtime = Path(tempfile.mkdtemp(prefix="sandbox-orphan-"))
+    work = tmp_path / "submitted" / "alice" / "so3-exp-log"
+    work.mkdir(parents=True)
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    try:
+        connection = runtime / "kernel.json"
+        _write_connection(connection, "ipc", str(runtime / "kernel"))
+        result = subprocess.run(
+            [sys.executable, str(LAUNCHER), "-f", str(connection)],
+            cwd=work,
+            env={**os.environ, "JPY_PARENT_PID": str(gone.pid)},
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert result.returncode == 2, result.stderr
+        assert "the grading process ended before the kernel started" in result.stderr
+        assert not list(runtime.glob("kernel-*"))  # no link to a socket: nothing was started
+    finally:
+        shutil.rmtree(runtime, ignore_errors=True)
+
+
 def test_the_launcher_ends_a_kernel_at_its_wall_clock_limit(tmp_path: Path) -> None:
     """A kernel that outlives GRADER_SANDBOX_WALL_SECONDS (here an idle one, with no client) is
     ended by its launcher, which says why on stderr and in the status file beside the

@@ -876,8 +876,16 @@ def supervise(proc: subprocess.Popen, watch: Watch) -> int:
 
 def _end_with_parent() -> None:
     """Get SIGTERM when the grading process dies (Linux ``PR_SET_PDEATHSIG``), so that an
-    interrupted or killed grading run leaves no kernel behind; exit if it is already gone."""
+    interrupted or killed grading run leaves no kernel behind; exit if it is already gone.
+
+    Gone before this line ran, it left the launcher to init (or a subreaper), which
+    ``os.getppid`` alone would take for the parent: jupyter_client names the process that
+    launched the kernel in ``JPY_PARENT_PID``, and a named process that is not the parent and
+    no longer exists means it died before the launcher got here."""
     parent = os.getppid()
+    named = os.environ.get("JPY_PARENT_PID", "")
+    if named.isdigit() and int(named) != parent and not _exists(int(named)):
+        raise SandboxError("the grading process ended before the kernel started")
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
@@ -885,6 +893,17 @@ def _end_with_parent() -> None:
         return
     if os.getppid() != parent:
         raise SandboxError("the grading process ended before the kernel started")
+
+
+def _exists(pid: int) -> bool:
+    """A process with this pid exists (signal 0: nothing is sent)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 STOP_SIGNALS = {signal.SIGTERM, signal.SIGHUP}
