@@ -449,11 +449,15 @@ class Run:
         assignment: str,
         jobs: int,
         on_done: Callable[[Outcome], None],
-        started: subprocess.Popen | None = None,
+        started: Iterable[subprocess.Popen] = (),
+        keep_workers: bool = False,
     ) -> None:
         self.course, self.assignment, self.jobs = course, assignment, max(1, jobs)
         self.on_done = on_done
-        self.started = started  # a worker started before the run (``start_worker``)
+        # workers started before the run (``start_worker``; idle ones of an earlier run), and
+        # after the run those it leaves idle and running for the next one (``keep_workers``)
+        self.idle: list[subprocess.Popen] = list(started)
+        self.keep_workers = keep_workers
         self.main = engine_for(course.coursedir.db_url)
         self.lock = threading.Lock()  # one commit at a time
         self.report_lock = threading.Lock()  # one report line at a time
@@ -477,6 +481,17 @@ class Run:
         taken = threading.Lock()
         errors: list[BaseException] = []
         workers: set[subprocess.Popen] = set()
+        # A worker gets SIGKILL when the thread that started it ends (PR_SET_PDEATHSIG, see
+        # _end_with_parent): the workers a run may leave to the next are started here, in the
+        # caller's thread; one that a slot starts to replace a dead worker ends with its slot.
+        lasting = set(self.idle)
+        if self.keep_workers:
+            wanted = min(self.jobs, len(students)) - len(self.idle)
+            log = (self.stage / "worker.log").open("a")
+            with log:
+                for _ in range(max(wanted, 0)):
+                    self.idle.append(start_worker(self.course.root, log))
+            lasting.update(self.idle)
 
         def slot(number: int) -> None:
             worker: subprocess.Popen | None = None
@@ -487,8 +502,8 @@ class Run:
                         if not queue:
                             break
                         student = queue.pop()
-                        if worker is None and self.started is not None:
-                            worker, self.started = self.started, None
+                        if worker is None and self.idle:
+                            worker = self.idle.pop()
                             workers.add(worker)
                         if worker is None:
                             worker = start_worker(self.course.root, log)
@@ -499,9 +514,19 @@ class Run:
             except BaseException as error:  # reported after the other slots finish
                 errors.append(error)
             finally:
-                # idle between submissions (every answer read): ended at once rather than
+                # idle between submissions (every answer read): kept for the next run when
+                # asked and the run was not interrupted, otherwise ended at once rather than
                 # waiting for its interpreter to tear nbgrader down
-                stop_worker(worker)
+                with taken:
+                    if (
+                        self.keep_workers
+                        and not errors
+                        and worker in lasting
+                        and worker.poll() is None
+                    ):
+                        self.idle.append(worker)
+                    else:
+                        stop_worker(worker)
                 log.close()
 
         threads = [threading.Thread(target=slot, args=(n,)) for n in range(self.jobs)]
@@ -522,6 +547,7 @@ class Run:
             # grading is not recorded (the earlier grades stand), the next run grades it
             with taken:
                 queue.clear()
+                self.keep_workers = False
                 for worker in workers:
                     with contextlib.suppress(OSError):
                         worker.kill()
@@ -529,8 +555,10 @@ class Run:
                 thread.join()
             raise
         finally:
-            stop_worker(self.started)
-            self.started = None
+            if not self.keep_workers:
+                for idle in self.idle:
+                    stop_worker(idle)
+                self.idle = []
             shutil.rmtree(self.stage, ignore_errors=True)
             self.main.dispose()
         if errors:

@@ -336,10 +336,16 @@ def main(argv: list[str] | None = None, *, own_process: bool = False) -> int:
     for name in names:
         if len(names) > 1:
             print(f"== {name}", flush=True)
-        if args.command == "autograde":
+        if args.command == "autograde":  # its workers go on to the next assignment's run
             try:
                 status |= command.run(
-                    course, name, args.student, jobs=args.jobs, shard=shard, regrade=args.regrade
+                    course,
+                    name,
+                    args.student,
+                    jobs=args.jobs,
+                    shard=shard,
+                    regrade=args.regrade,
+                    keep_workers=name != names[-1],
                 )
             except KeyboardInterrupt:
                 print(

@@ -348,7 +348,8 @@ def test_a_run_reports_no_outcome_before_its_meanwhile_and_ends_its_idle_worker(
     run = autograde.Run.__new__(autograde.Run)  # without a gradebook: nothing is committed
     run.course, run.assignment, run.jobs = course, "a", 1
     run.on_done = lambda outcome: happened.append(f"{outcome.student}: {outcome.reason}")
-    run.started, run.main = worker, SimpleNamespace(dispose=lambda: None)
+    run.idle, run.keep_workers = [worker], False
+    run.main = SimpleNamespace(dispose=lambda: None)
     run.lock, run.report_lock, run.ready = threading.Lock(), threading.Lock(), threading.Event()
     run.ready.set()
     run.grading, run.stage = "hash", tmp_path / "stage"
@@ -366,3 +367,69 @@ def test_a_run_reports_no_outcome_before_its_meanwhile_and_ends_its_idle_worker(
     assert worker.returncode is not None  # ended, not left behind
     assert time.monotonic() - start < 15  # not waited for (it would take 30 s)
     assert not run.stage.exists()
+
+
+# The fake worker as the real one starts (grader.autograde._end_with_parent): SIGKILL when the
+# thread that started it ends.
+LINKED_FAKE_WORKER = (
+    "import ctypes, signal\nctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)\n" + FAKE_WORKER
+)
+
+
+def bare_run(course, stage: Path, jobs: int, started, keep_workers: bool, on_done):
+    """``autograde.Run`` without a gradebook (nothing is committed)."""
+    import threading
+
+    run = autograde.Run.__new__(autograde.Run)
+    run.course, run.assignment, run.jobs, run.on_done = course, "a", jobs, on_done
+    run.idle, run.keep_workers = list(started), keep_workers
+    run.main = SimpleNamespace(dispose=lambda: None)
+    run.lock, run.report_lock, run.ready = threading.Lock(), threading.Lock(), threading.Event()
+    run.ready.set()
+    run.grading, run.stage = "hash", stage
+    stage.mkdir()
+    run.template = stage / "template.db"
+    run.template.write_bytes(b"")
+    return run
+
+
+def test_the_workers_of_one_run_grade_the_next_runs_submissions(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A run told to keep its workers (the next assignment's run will take them) leaves them
+    running and idle, although its slots' threads have ended; the next run grades with them
+    and starts no worker; a run not told to keep them ends them all."""
+    import subprocess
+    import time
+
+    course = course_stub(tmp_path)
+    course.root = tmp_path
+    for student in ("s1", "s2", "s3"):
+        (tmp_path / "submitted" / student / "a").mkdir(parents=True)
+    started: list[subprocess.Popen] = []
+
+    def start_worker(root: Path, log) -> subprocess.Popen:
+        worker = subprocess.Popen(
+            [sys.executable, "-c", LINKED_FAKE_WORKER],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+        started.append(worker)
+        return worker
+
+    monkeypatch.setattr(autograde, "start_worker", start_worker)
+    graded: list[str] = []
+    first = bare_run(course, tmp_path / "one", 2, [], True, lambda o: graded.append(o.student))
+    first.grade_all(["s1", "s2", "s3"])
+    assert sorted(graded) == ["s1", "s2", "s3"] and len(started) == 2
+    time.sleep(0.5)  # a worker linked to an ended thread would be dead by now
+    assert sorted(first.idle, key=id) == sorted(started, key=id)
+    assert all(worker.poll() is None for worker in started), [w.poll() for w in started]
+    second = bare_run(
+        course, tmp_path / "two", 2, first.idle, False, lambda o: graded.append(o.student)
+    )
+    second.grade_all(["s1", "s2"])
+    assert len(graded) == 5 and len(started) == 2  # graded by the kept workers
+    assert second.idle == [] and all(worker.poll() is not None for worker in started)

@@ -30,21 +30,28 @@ from grader.verdicts import Status
 if TYPE_CHECKING:
     from grader.ledger import Ledger
 
-_started: Popen | None = None  # the first worker, started before the course is read
+# Idle grading workers: the first, started before the course is read (``prepare``), and those
+# a run of one assignment leaves for the next assignment's (``run(..., keep_workers=True)``).
+_started: list[Popen] = []
 
 
 def prepare() -> None:
     """Start the first grading worker now: it imports nbgrader while this process reads the
     configuration and the state of the class (the run takes it, or ends it)."""
-    global _started
-    if _started is None:
-        _started = engine.start_worker(GRADER.parent, tempfile.TemporaryFile("w"))
+    if not _started:
+        _started.append(engine.start_worker(GRADER.parent, tempfile.TemporaryFile("w")))
 
 
-def _take_started() -> Popen | None:
-    global _started
-    worker, _started = _started, None
-    return worker
+def _take_started() -> list[Popen]:
+    workers = _started[:]
+    _started.clear()
+    return workers
+
+
+def stop_workers() -> None:
+    """End the idle workers that are left (``prepare``, ``keep_workers``)."""
+    for worker in _take_started():
+        engine.stop_worker(worker)
 
 
 def finding_lines(entry: dict, limit: int | None = 6) -> list[str]:
@@ -194,16 +201,23 @@ def run(
     shard: tuple[int, int] | None = None,
     regrade: bool = False,
     live: bool | None = None,
+    keep_workers: bool = False,
 ) -> int:
     """Grade the submissions of the assignment (those of ``only``; of shard K of N) that are
-    not graded as they are (all with ``regrade``), ``jobs`` at a time (default: the cores)."""
+    not graded as they are (all with ``regrade``), ``jobs`` at a time (default: the cores).
+    ``keep_workers``: the grading workers left idle stay for the next assignment's run (which
+    then imports no nbgrader of its own); the caller ends them (``stop_workers``)."""
+    kept = False
     try:
-        return _run(course, assignment, only, jobs, shard, regrade, live)
+        status = _run(course, assignment, only, jobs, shard, regrade, live, keep_workers)
+        kept = keep_workers
+        return status
     finally:
-        engine.stop_worker(_take_started())
+        if not kept:
+            stop_workers()
 
 
-def _run(course, assignment, only, jobs, shard, regrade, live) -> int:
+def _run(course, assignment, only, jobs, shard, regrade, live, keep_workers) -> int:
     from grader.backups import backup_gradebook
     from grader.ledger import Ledger
 
@@ -281,8 +295,11 @@ def _run(course, assignment, only, jobs, shard, regrade, live) -> int:
 
     try:
         if todo:
-            run = engine.Run(course, assignment, jobs, done, started=_take_started())
+            run = engine.Run(
+                course, assignment, jobs, done, _take_started(), keep_workers=keep_workers
+            )
             run.grade_all(todo, meanwhile=first_report)
+            _started.extend(run.idle)
     finally:
         progress.close()
     report.finish()
