@@ -97,12 +97,14 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check solutions tests grader bench
 
+# OPENBLAS_NUM_THREADS=1, as for the book's kernels (and in the grading sandbox): two test workers
+# on two cores, each with OpenBLAS's thread pool, would compete for the cores at every product.
 test: $(STAMP) debs lint book
-	$(PY) -m pytest $(PYTEST_FLAGS)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest $(PYTEST_FLAGS)
 
 # The fast tier: lint and the tests not marked slow (no book build, no sandboxed kernel).
 check: $(STAMP) lint
-	$(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
 
 release: $(STAMP)
 	$(PY) -m grader.course release $(ASSIGNMENT)
