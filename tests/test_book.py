@@ -6,23 +6,18 @@ lists them, and a page of `book/` or a notebook of `notebooks/derivations/` miss
 (`_config.yml`, `_toc.yml`, the pages). The browser test
 serves the built book (`_build/html`, made by `make book`; another build with
 ``SO3_BOOK_HTML=<folder>/_build/html``) on 127.0.0.1, opens every page in headless Chromium once
-(two tabs at a time) and checks what a reader would see: typeset math, loaded images, working
-internal links, no console error, nothing fetched from outside the local server, no solution
-code anywhere, no display formula wider than the text column at a desktop width, and, the same
-load resized, no text wider than a phone's screen (Reader.visit). On the load of a page with an
-interactive figure, each figure is checked too (check_figure: it draws, turns, zooms, its slider
-changes it, its static image is there); tests/test_book_figures.py checks the figures' numbers
-and what their pages load.
+and checks what a reader would see: typeset math, loaded images, working internal links, no
+console error, nothing fetched from outside the local server, no solution code anywhere, no
+display formula wider than the text column at a desktop width, and, the same load resized, no
+text wider than a phone's screen (Reader.visit). The pages with an interactive figure get these
+checks in tests/test_book_figures.py, on the load that checks their figures.
 """
 
 from __future__ import annotations
 
 import ast
-import asyncio
 import contextlib
 import functools
-import gzip
-import io
 import json
 import os
 import re
@@ -33,8 +28,7 @@ import tempfile
 import threading
 import time
 import tomllib
-from collections import deque
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import Callable
 from html.parser import HTMLParser
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -42,11 +36,9 @@ from urllib.parse import unquote, urlsplit
 
 import jupytext
 import nbformat
-import numpy as np
-import PIL.Image
 import pytest
 import yaml
-from playwright.async_api import BrowserContext, Locator, Page, Request, Response, async_playwright
+from playwright.sync_api import sync_playwright
 from sphinx.util.matching import Matcher
 
 from tests.book_toc import DERIVATION_FOLDER, PAGE_FOLDER, read_toc, toc_problems
@@ -392,54 +384,46 @@ def test_every_built_file_is_free_of_solutions() -> None:
             assert line not in flat, f"{path.relative_to(HTML)} contains solution code {line!r}"
 
 
-# The checks of a page at the desktop width, in one call once it has loaded: MathJax done (right
-# after the load event MathJax, a deferred script, has started; its startup promise is the first
-# typesetting of the page) and its math typeset, the images (lazy ones loaded now) decoded, the
-# text a reader sees, which of `markers` the live HTML holds, the targets of its links, and each
-# display formula wider than its box in the text column (once MathJax's fonts, which it requests
-# as it typesets, are in).
-PAGE_JS = """
-async (markers) => {
+MATH_CHECK_JS = """
+async () => {
+  // right after the load event: MathJax (a deferred script) has started; its startup promise
+  // is the first typesetting of the page
   const started = () => window.MathJax && MathJax.startup && MathJax.startup.promise;
-  const until = performance.now() + 60000;
+  const until = performance.now() + 20000;
   while (document.querySelector('.math') && !started() && performance.now() < until) {
     await new Promise(done => setTimeout(done, 50));
   }
   if (started()) await MathJax.startup.promise;
   const math = Array.from(document.querySelectorAll('.math'));
-  const found = {
+  const untypeset = math.filter(el => !el.querySelector('mjx-container')).length;
+  return {
     version: window.MathJax ? MathJax.version : null,
     math: math.length,
     containers: document.querySelectorAll('mjx-container').length,
-    untypeset: math.filter(el => !el.querySelector('mjx-container')).length,
+    untypeset: untypeset,
     merrors: document.querySelectorAll('mjx-merror').length,
   };
-  const imgs = Array.from(document.images);
-  imgs.forEach(img => { img.loading = 'eager'; });
-  await Promise.all(imgs.map(img => img.decode().catch(() => null)));
-  found.images = imgs.map(img => ({src: img.src, ok: img.complete && img.naturalWidth > 0}));
-  found.text = document.body.innerText;
-  const html = document.documentElement.outerHTML;
-  found.markers = markers.filter(marker => html.includes(marker));
-  found.hrefs = Array.from(document.querySelectorAll('a[href]'), a => a.href);
-  found.wide = [];
-  if (window.MathJax && MathJax.startup && MathJax.startup.document) {
-    await document.fonts.ready;
-    const tex = new Map();
-    for (const item of MathJax.startup.document.math) {
-      if (item.display) tex.set(item.typesetRoot, item.math);
-    }
-    // each display formula (its own box: the mjx-container, beside the equation number)
-    found.wide = Array.from(document.querySelectorAll('mjx-container[display="true"]'))
-      .map(box => {
-        const inner = box.querySelector(':scope > mjx-math') || box;
-        const width = Math.max(box.scrollWidth, inner.getBoundingClientRect().width);
-        const source = (tex.get(box) || box.textContent).trim().replace(/\\s+/g, ' ');
-        return {width: Math.round(width), box: box.clientWidth, tex: source.slice(0, 80)};
-      })
-      .filter(d => d.width > d.box + 1);
+}
+"""
+
+WIDE_DISPLAYS_JS = """
+async () => {
+  if (!(window.MathJax && MathJax.startup && MathJax.startup.document)) return [];
+  await MathJax.startup.promise;
+  await document.fonts.ready;  // MathJax's fonts, which it requests as it typesets
+  const tex = new Map();
+  for (const item of MathJax.startup.document.math) {
+    if (item.display) tex.set(item.typesetRoot, item.math);
   }
-  return found;
+  // each display formula (its own box: the mjx-container, beside the equation number)
+  return Array.from(document.querySelectorAll('mjx-container[display="true"]'))
+    .map(box => {
+      const math = box.querySelector(':scope > mjx-math') || box;
+      const width = Math.max(box.scrollWidth, math.getBoundingClientRect().width);
+      const source = (tex.get(box) || box.textContent).trim().replace(/\\s+/g, ' ');
+      return {width: Math.round(width), box: box.clientWidth, tex: source.slice(0, 80)};
+    })
+    .filter(d => d.width > d.box + 1);
 }
 """
 
@@ -488,56 +472,56 @@ async () => {
 }
 """
 
-
-TABS = 2  # pages open at a time, each in its own tab (its own renderer process: two cores)
-TIMEOUT_MS = 180_000  # for a page to load or a figure to be drawn, on a busy machine
-FIGURE_MARKER = 'class="figure3d"'  # the HTML of a page with an interactive figure holds it
-FIGURE_ARTIFACTS = ARTIFACTS / "figures"  # a screenshot of each figure, kept
-PAGE_LIMIT = 5_000_000  # bytes: a figure page, and everything it loads (as sent, gzip)
-MIN_COLOURS = 50  # in a screenshot of a figure: fewer, and it is blank
-WAIT_MS = 30_000  # for a figure to follow the mouse or its slider (the checks then tell)
+IMAGES_JS = """
+async () => {
+  const imgs = Array.from(document.images);
+  imgs.forEach(img => { img.loading = 'eager'; });
+  await Promise.all(imgs.map(img => img.decode().catch(() => null)));
+  return imgs.map(img => ({src: img.src, ok: img.complete && img.naturalWidth > 0}));
+}
+"""
 
 
 class QuietNetwork:
-    """The requests of a tab, to wait until none is open nor was for a while.
+    """The requests of a browser context, to wait until none is open nor was for a while.
 
     Playwright's "networkidle" load state comes from Chromium's lifecycle events, and with
     request routing (which the test used then) it now and then failed to arrive after a page
     whose requests all finished (it timed out on about one run in two on a busy machine)."""
 
-    def __init__(self, page: Page, quiet: float = 0.5) -> None:
+    def __init__(self, context: object, quiet: float = 0.5) -> None:
         self.pending: dict[object, str] = {}
         self.last = time.monotonic()
         self.quiet = quiet
-        page.on("request", self._opened)
-        page.on("requestfinished", self._closed)
-        page.on("requestfailed", self._closed)
+        context.on("request", self._opened)
+        context.on("requestfinished", self._closed)
+        context.on("requestfailed", self._closed)
 
-    def _opened(self, request: Request) -> None:
+    def _opened(self, request: object) -> None:
         self.pending[request] = request.url
         self.last = time.monotonic()
 
-    def _closed(self, request: Request) -> None:
+    def _closed(self, request: object) -> None:
         self.pending.pop(request, None)
         self.last = time.monotonic()
 
     def open(self) -> list[str]:
         return sorted(self.pending.values())
 
-    async def wait(self, page: Page, timeout: float = 60.0) -> bool:
+    def wait(self, page: object, timeout: float = 30.0) -> bool:
         """True once no request has been open for `quiet` seconds; False after `timeout`."""
         deadline = time.monotonic() + timeout
         while True:
-            await page.wait_for_timeout(10)  # a round trip: Playwright delivers the request events
+            page.wait_for_timeout(10)  # a round trip: Playwright delivers the request events
             if not self.pending and time.monotonic() - self.last >= self.quiet:
                 return True
             if time.monotonic() > deadline:
                 return False
-            await asyncio.sleep(0.09)
+            page.wait_for_timeout(90)
 
 
-@contextlib.asynccontextmanager
-async def offline_browser(prefix: str) -> AsyncIterator[tuple[BrowserContext, list[str]]]:
+@contextlib.contextmanager
+def offline_browser(prefix: str):
     """Debian's Chromium, headless, on a fresh profile at the desktop size, and the list of
     every URL it requests: nothing leaves the local server (a request to another host fails at
     the proxy of CHROMIUM_ARGS, and is still in the list). No request routing, which would
@@ -545,267 +529,159 @@ async def offline_browser(prefix: str) -> AsyncIterator[tuple[BrowserContext, li
     requests: list[str] = []
     profile = tempfile.mkdtemp(prefix=prefix)
     try:
-        async with async_playwright() as p:
-            context = await p.chromium.launch_persistent_context(
+        with sync_playwright() as p:
+            context = p.chromium.launch_persistent_context(
                 profile,
                 executable_path=str(CHROMIUM),
                 headless=True,
                 args=CHROMIUM_ARGS,
                 viewport=DESKTOP,
             )
-            context.set_default_timeout(TIMEOUT_MS)
             context.on("request", lambda r: requests.append(r.url))
-            try:
-                yield context, requests
-            finally:
-                await context.close()
+            yield context, requests
+            context.close()
     finally:
         shutil.rmtree(profile, ignore_errors=True)
 
 
-class FigureParser(HTMLParser):
-    """The interactive figures of a page: the id of each ``<figure class="figure3d">``, in order,
-    and the text of its ``<script class="figure3d-spec">`` (its plotly JSON, as the page's script
-    reads it: a script's text is not unescaped)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.ids: list[str] = []
-        self.specs: dict[str, str] = {}
-        self.figure: str | None = None
-        self.reading = False
-
-    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
-        attributes = dict(attrs)
-        classes = (attributes.get("class") or "").split()
-        if tag == "figure" and "figure3d" in classes:
-            self.figure = attributes.get("id") or ""
-            self.ids.append(self.figure)
-        elif tag == "script" and "figure3d-spec" in classes and self.figure is not None:
-            self.reading = True
-            self.specs[self.figure] = ""
-
-    def handle_data(self, data: str) -> None:
-        if self.reading and self.figure is not None:
-            self.specs[self.figure] += data
-
-    def handle_endtag(self, tag: str) -> None:
-        if tag == "script":
-            self.reading = False
-        elif tag == "figure":
-            self.figure = None
-
-
-@functools.cache
-def parsed_figures(rel: str) -> FigureParser:
-    parser = FigureParser()
-    parser.feed((HTML / rel).read_text(errors="replace"))
-    return parser
-
-
-def page_figures() -> dict[str, list[str]]:
-    """{built page (relative to _build/html): the names of its interactive 3-D figures (their
-    ids without ``figure3d-``)} for each page with such a figure, in the build's order."""
-    found = {}
-    for path in built_pages():
-        rel = path.relative_to(HTML).as_posix()
-        if FIGURE_MARKER in path.read_text(errors="replace"):
-            found[rel] = [fid.removeprefix("figure3d-") for fid in parsed_figures(rel).ids]
-    return found
-
-
-def figure_spec(rel: str, name: str) -> dict:
-    """The plotly JSON of figure `name` of page `rel` (data, layout, the slider's frames)."""
-    return json.loads(parsed_figures(rel).specs[f"figure3d-{name}"])
-
-
-@functools.cache
-def squashed_solution_lines() -> tuple[str, ...]:
-    return tuple(squash(line) for line in solution_lines())
+def figure_pages() -> list[str]:
+    """The built pages with an interactive 3-D figure (relative to _build/html): opened by
+    tests/test_book_figures.py, which makes the checks of Reader.visit on its load of them."""
+    return [
+        path.relative_to(HTML).as_posix()
+        for path in built_pages()
+        if 'class="figure3d"' in path.read_text(errors="replace")
+    ]
 
 
 class Reader:
-    """One tab of offline_browser, and what it records of its page: console errors and uncaught
-    exceptions, responses with an error status (a missing file of the book) and the URLs the
-    page requested."""
+    """One tab of offline_browser, and what it records: console errors and uncaught exceptions
+    of the page, and responses with an error status (a missing file of the book)."""
 
-    def __init__(self, page: Page, server: str) -> None:
+    def __init__(self, context: object, server: str) -> None:
         self.server = server
-        self.page = page
-        self.network = QuietNetwork(page)
+        self.network = QuietNetwork(context)
         self.failures: list[str] = []
-        self.requested: list[str] = []  # by the page last visited
+        context.on(
+            "response",
+            lambda r: self.failures.append(f"{r.status} {r.url}") if r.status >= 400 else None,
+        )
+        self.page = context.new_page()
         self.console: list[str] = []
-        page.on("response", self._responded)
-        page.on("request", lambda r: self.requested.append(r.url))
-        page.on("console", lambda m: self.console.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: self.console.append(f"uncaught: {e}"))
-        self.solution = squashed_solution_lines()
+        self.page.on(
+            "console", lambda m: self.console.append(m.text) if m.type == "error" else None
+        )
+        self.page.on("pageerror", lambda e: self.console.append(f"uncaught: {e}"))
+        self.solution = [squash(line) for line in solution_lines()]
 
-    @classmethod
-    async def open(cls, context: BrowserContext, server: str) -> Reader:
-        return cls(await context.new_page(), server)
-
-    def _responded(self, response: Response) -> None:
-        if response.status >= 400:
-            self.failures.append(f"{response.status} {response.url}")
-
-    async def visit(
-        self, rel: str, more: Callable[[], Awaitable[list[str]]] | None = None
-    ) -> list[str]:
+    def visit(self, rel: str, more: Callable[[], list[str]] | None = None) -> list[str]:
         """Opens the page at the desktop width and returns what a reader would find wrong:
         math not typeset, an image not loaded, a console error, solution code, a broken
-        internal link, a display formula wider than the text column (PAGE_JS); then `more()`
-        (checks of the same load, at the desktop width), then the phone layout (NARROW_JS),
-        after a resize of the same load. A screenshot of a page with a problem goes to
+        internal link, a display formula wider than the text column; then `more()` (checks of
+        the same load, at the desktop width), then the phone layout (NARROW_JS), after a
+        resize of the same load. A screenshot of a page with a problem goes to
         tests/artifacts/. Back on a blank page at the desktop width after."""
         page = self.page
         self.console.clear()
-        self.requested.clear()
-        await page.goto(self.server + rel, wait_until="load")
+        page.goto(self.server + rel, wait_until="load")
         problems: list[str] = []
         if rel == "index.html":  # a redirect to the root page
-            if not await self.network.wait(page):
+            if not self.network.wait(page):
                 problems.append(f"{rel}: requests still open: {self.network.open()}")
-            await page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
-            await self._leave()
+            page.wait_for_url(re.compile(rf".*/{re.escape(TOC.root_page)}\.html$"))
+            self._leave()
             return problems
-        found = await page.evaluate(PAGE_JS, FORBIDDEN_MARKERS)
-        has_math = found["math"] > 0
-        if has_math and not str(found["version"]).startswith("3."):
-            problems.append(f"{rel}: MathJax version {found['version']}")
-        if has_math and (found["containers"] == 0 or found["untypeset"]):
-            problems.append(f"{rel}: {found['untypeset']} of {found['math']} not typeset")
-        if found["merrors"]:
-            problems.append(f"{rel}: {found['merrors']} MathJax errors")
-        text = found["text"]
+        math = page.evaluate(MATH_CHECK_JS)
+        has_math = math["math"] > 0
+        if has_math and not str(math["version"]).startswith("3."):
+            problems.append(f"{rel}: MathJax version {math['version']}")
+        if has_math and (math["containers"] == 0 or math["untypeset"]):
+            problems.append(f"{rel}: {math['untypeset']} of {math['math']} not typeset")
+        if math["merrors"]:
+            problems.append(f"{rel}: {math['merrors']} MathJax errors")
+        text = page.inner_text("body")
         if "Math input error" in text:
             problems.append(f"{rel}: 'Math input error'")
-        for image in found["images"]:
+        for image in page.evaluate(IMAGES_JS):
             if not image["ok"]:
                 problems.append(f"{rel}: image not loaded {image['src']}")
-        problems.extend(f"{rel}: contains {marker!r}" for marker in found["markers"])
+        html_now = page.content()
+        for marker in FORBIDDEN_MARKERS:
+            if marker in html_now:
+                problems.append(f"{rel}: contains {marker!r}")
         flat = squash(text)
         problems.extend(f"{rel}: solution line {s!r}" for s in self.solution if s in flat)
-        problems.extend(f"{rel}: {b}" for b in broken_links(found["hrefs"], self.server))
-        for wide in found["wide"]:
+        hrefs = page.eval_on_selector_all("a[href]", "els => els.map(a => a.href)")
+        problems.extend(f"{rel}: {b}" for b in broken_links(hrefs, self.server))
+        for wide in page.evaluate(WIDE_DISPLAYS_JS):
             problems.append(
                 f"{rel}: display {wide['width']}px wide in a {wide['box']}px column "
                 f"at {DESKTOP['width']}px: {wide['tex']}"
             )
         if more is not None:
-            problems.extend(await more())
+            problems.extend(more())
         if problems:
-            await self._screenshot(rel, "")
-        await page.set_viewport_size(PHONE)
-        narrow = await page.evaluate(NARROW_JS)
+            self._screenshot(rel, "")
+        page.set_viewport_size(PHONE)
+        narrow = page.evaluate(NARROW_JS)
         problems.extend(f"{rel}: at {PHONE['width']}px, {p}" for p in narrow)
         if narrow:
-            await self._screenshot(rel, "-phone")
+            self._screenshot(rel, "-phone")
         # what the page still loads (nothing, mostly: the checks above took their time)
-        if not await self.network.wait(page):
+        if not self.network.wait(page):
             problems.append(f"{rel}: requests still open: {self.network.open()}")
         problems.extend(f"{rel}: console error {c}" for c in self.console)
-        await self._leave()
+        self._leave()
         return problems
 
-    async def _screenshot(self, rel: str, suffix: str) -> None:
+    def _screenshot(self, rel: str, suffix: str) -> None:
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        await self.page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + suffix + ".png")))
+        self.page.screenshot(path=str(ARTIFACTS / (rel.replace("/", "__") + suffix + ".png")))
 
-    async def _leave(self) -> None:
+    def _leave(self) -> None:
         """A blank page, then the desktop width: a page resized back would lay its math out
         (and draw its figures) again, for nothing."""
-        await self.page.goto("about:blank")
-        await self.page.set_viewport_size(DESKTOP)
+        self.page.goto("about:blank")
+        self.page.set_viewport_size(DESKTOP)
 
     def failed(self) -> list[str]:
         return [f"failed request: {failure}" for failure in self.failures]
 
 
-async def read_book(
-    server: str, pages: list[str], figures: dict[str, list[str]]
-) -> tuple[list[str], list[str], list[str]]:
-    """Each of `pages` (relative to _build/html) once, TABS at a time in one offline_browser,
-    as Reader.visit checks it; on a page of `figures`, each of its figures too (check_figure,
-    on the same load) and its weight (page_weight). The pages longest to check go first (the
-    figure pages, then by size), so that no tab is left with a long one at the end. Returns the
-    pages visited, in the order they were, the problems found and every URL requested."""
-    queue = deque(sorted(pages, key=lambda rel: (rel not in figures, -(HTML / rel).stat().st_size)))
-    visited: list[str] = []
-    problems: list[str] = []
-
-    async def tab(context: BrowserContext) -> None:
-        reader = await Reader.open(context, server)
-        while queue:
-            rel = queue.popleft()
-            visited.append(rel)
-            names = figures.get(rel, [])
-
-            async def figure_checks(rel: str = rel, names: list[str] = names) -> list[str]:
-                return [p for name in names for p in await check_figure(reader.page, rel, name)]
-
-            problems.extend(await reader.visit(rel, figure_checks if names else None))
-            if rel in figures:
-                problems.extend(page_weight(rel, reader.requested, server))
-        problems.extend(reader.failed())
-
-    async with offline_browser("book-chromium-") as (context, requests):
-        async with asyncio.TaskGroup() as group:
-            for _ in range(TABS):
-                group.create_task(tab(context))
-    return visited, problems, requests
-
-
 def test_book_in_headless_chromium(server: str) -> None:
-    """Every built page, each once, as Reader.visit checks it, and on the same load each
-    interactive figure as check_figure does (the figure pages also within PAGE_LIMIT); nothing
-    fetched from outside the book's server, MathJax and its fonts from the book."""
+    """Every built page, each once, as Reader.visit checks it (the pages with an interactive
+    figure: on the load of tests/test_book_figures.py, which makes the same checks); nothing
+    fetched from outside 127.0.0.1, MathJax and its fonts from the book."""
     assert CHROMIUM.is_file(), "Debian chromium is missing: run make debs"
-    pages = [path.relative_to(HTML).as_posix() for path in built_pages()]
-    opened = {Path(rel).with_suffix("").as_posix() for rel in pages}
+    pages = built_pages()
+    opened = {path.relative_to(HTML).with_suffix("").as_posix() for path in pages}
     unbuilt = [docname for docname in TOC.docnames if docname not in opened]
     assert not unbuilt, f"pages of _toc.yml missing from the build: {unbuilt}"
-    figures = page_figures()
-    assert figures, "no page has an interactive figure (tests/test_book_figures.py lists them)"
-    FIGURE_ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    visited, problems, requests = asyncio.run(read_book(server, pages, figures))
-    assert sorted(visited) == sorted(pages), "a page was left out or opened twice"
-    # nothing may leave the local server: such requests are recorded (offline_browser) and fail
-    # at the proxy of CHROMIUM_ARGS
-    outside = {
+    figures = figure_pages()
+    assert figures, "no page has an interactive figure (tests/test_book_figures.py checks them)"
+    problems: list[str] = []
+    with offline_browser("book-chromium-") as (context, requests):
+        # nothing may leave the local server: such requests are recorded (offline_browser) and fail
+        # at the proxy of CHROMIUM_ARGS
+        reader = Reader(context, server)
+        for path in pages:
+            rel = path.relative_to(HTML).as_posix()
+            if rel not in figures:
+                problems.extend(reader.visit(rel))
+    outside = [
         url
         for url in requests
-        if urlsplit(url).scheme not in ("data", "blob", "about") and not url.startswith(server)
-    }
-    problems.extend(f"request outside the book: {url}" for url in sorted(outside))
+        if urlsplit(url).scheme not in ("data", "blob", "about")
+        and urlsplit(url).hostname != "127.0.0.1"
+    ]
+    problems.extend(f"request left 127.0.0.1: {url}" for url in sorted(set(outside)))
+    problems.extend(reader.failed())
     mathjax = [u for u in requests if "/_static/mathjax/" in u]
     if not any(u.split("?")[0].endswith("/tex-chtml.js") for u in mathjax):
         problems.append("MathJax was not loaded from the book")
     if not any(".woff" in u for u in mathjax):
         problems.append("MathJax fonts were not loaded from the book")
     assert not problems, "\n".join(problems[:40])
-
-
-@functools.cache
-def gzip_size(path: Path) -> int:
-    """The size of `path` as a web server sends it compressed (gzip, level 6)."""
-    return len(gzip.compress(path.read_bytes(), 6))
-
-
-def page_weight(rel: str, urls: list[str], server: str) -> list[str]:
-    """The page's HTML and everything it loaded, in bytes gzip-compressed, under PAGE_LIMIT."""
-    files = {HTML / unquote(urlsplit(u).path).lstrip("/") for u in urls if u.startswith(server)}
-    files = {f for f in files if f.is_file()}
-    raw = sum(f.stat().st_size for f in files)
-    sent = sum(gzip_size(f) for f in files)
-    print(f"{rel}: html {(HTML / rel).stat().st_size} B, loads {raw} B ({sent} B gzip)")
-    problems = []
-    if (HTML / rel).stat().st_size >= PAGE_LIMIT:
-        problems.append(f"{rel}: the page is {(HTML / rel).stat().st_size} bytes")
-    if sent >= PAGE_LIMIT:
-        problems.append(f"{rel}: loads {sent} bytes compressed ({raw} raw)")
-    return problems
 
 
 def broken_links(hrefs: list[str], server: str) -> list[str]:
@@ -826,186 +702,6 @@ def broken_links(hrefs: list[str], server: str) -> list[str]:
         if anchor and target.suffix == ".html" and anchor not in ids_of(target):
             broken.append(f"missing anchor {href}")
     return broken
-
-
-# --------------------------------------------------------------------------- interactive figures
-# (book/_ext/figure3d.py) on the load of their page: each draws (a WebGL canvas with content, no
-# console error), turns when dragged and zooms when scrolled (the camera changes), its slider
-# changes the drawn data to the frame of its step, its static image (for print and readers
-# without JavaScript) is there. A screenshot of each: tests/artifacts/figures/<figure>.png. The
-# numbers of the figures, their pages' weight rule and plotly.js: tests/test_book_figures.py.
-
-# the state of a figure: the fields asked for (the drawn data are large)
-FIGURE_STATE_JS = """
-([id, fields]) => {
-  const figure = document.getElementById(id);
-  const gd = figure.querySelector('.figure3d-plot');
-  const slider = gd._fullLayout.sliders[0];
-  const state = {
-    canvas: () => {
-      const canvas = gd.querySelector('canvas');
-      return canvas ? [canvas.width, canvas.height] : null;
-    },
-    eye: () => {
-      const eye = gd._fullLayout.scene._scene.getCamera().eye;  // the live camera
-      return [eye.x, eye.y, eye.z];
-    },
-    active: () => slider.active,
-    steps: () => slider.steps.length,
-    data: () => gd.data.map(
-      t => [Array.from(t.x || []), Array.from(t.y || []), Array.from(t.z || [])]),
-  };
-  return Object.fromEntries(fields.map(f => [f, state[f]()]));
-}
-"""
-
-# Waits (up to `ms`) until the live camera differs from `eye` (its distance from the origin, if
-# `radial`) and was the same on two frames running; returns nothing (the test reads the camera).
-CAMERA_MOVED_JS = """
-async ([id, eye, radial, ms]) => {
-  const gd = document.getElementById(id).querySelector('.figure3d-plot');
-  const now = () => {
-    const e = gd._fullLayout.scene._scene.getCamera().eye;
-    return [e.x, e.y, e.z];
-  };
-  const norm = v => Math.hypot(...v);
-  const moved = v => radial ? Math.abs(norm(v) - norm(eye)) > 1e-3 * norm(eye)
-                            : v.some((x, i) => Math.abs(x - eye[i]) > 1e-3);
-  const until = performance.now() + ms;
-  let last = null;
-  while (performance.now() < until) {
-    await new Promise(done => requestAnimationFrame(done));
-    const seen = now();
-    if (moved(seen) && last && seen.every((x, i) => x === last[i])) return;
-    last = seen;
-  }
-}
-"""
-
-# Waits (up to `ms`) until the slider is off step `start` and the drawn traces are those of the
-# frame of its step (plotly's copy of the spec's frames), on two frames running.
-SLIDER_MOVED_JS = """
-async ([id, start, ms]) => {
-  const gd = document.getElementById(id).querySelector('.figure3d-plot');
-  const same = (a, b) => a.length === b.length && a.every(
-    (x, i) => x === b[i] || (x == null && b[i] == null) || Math.abs(x - b[i]) < 1e-9);
-  const shown = () => {
-    const active = gd._fullLayout.sliders[0].active;
-    const frame = gd._transitionData._frames[active];
-    return active !== start && Boolean(frame) && frame.traces.every(
-      (index, k) => ['x', 'y', 'z'].every(
-        c => same(Array.from(gd.data[index][c] || []), frame.data[k][c] || [])));
-  };
-  const until = performance.now() + ms;
-  let before = false;
-  while (performance.now() < until) {
-    await new Promise(done => requestAnimationFrame(done));
-    const now = shown();
-    if (now && before) return;
-    before = now;
-  }
-}
-"""
-
-STATIC_JS = """
-(id) => {
-  const figure = document.getElementById(id);
-  const img = figure.querySelector('img.figure3d-static');
-  const plot = figure.querySelector('.figure3d-plot');
-  return {alt: img.alt, loaded: img.complete && img.naturalWidth > 0,
-          img: getComputedStyle(img).display, plot: getComputedStyle(plot).display,
-          caption: figure.querySelector('figcaption').textContent,
-          label: plot.getAttribute('aria-label')};
-}
-"""
-
-
-def xyz(trace: dict) -> np.ndarray:
-    """The points of a trace, (n, 3); null (a gap) as NaN."""
-    return np.array([trace[c] for c in "xyz"], dtype=float).T
-
-
-def distinct_colours(png: bytes) -> int:
-    """The number of distinct RGB colours of a PNG image."""
-    rgb = np.asarray(PIL.Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.uint32)
-    return len(np.unique(rgb[..., 0] << 16 | rgb[..., 1] << 8 | rgb[..., 2]))
-
-
-async def check_figure(page: Page, rel: str, name: str) -> list[str]:
-    """What is wrong with figure `name` of the page open in `page` (at the desktop width)."""
-    fid = f"figure3d-{name}"
-    where = f"{rel}#{fid}"
-    await page.wait_for_selector(f"#{fid}.figure3d-drawn")
-    plot = page.locator(f"#{fid} .figure3d-plot")
-    await plot.scroll_into_view_if_needed()
-    problems = []
-    before = await page.evaluate(FIGURE_STATE_JS, [fid, ["canvas", "eye", "active", "steps"]])
-    if not before["canvas"] or min(before["canvas"]) < 100:
-        problems.append(f"{where}: no canvas drawn ({before['canvas']})")
-    colours = await drawn_colours(page, plot, FIGURE_ARTIFACTS / f"{name}.png")
-    if colours < MIN_COLOURS:
-        problems.append(f"{where}: the figure is blank ({colours} colours)")
-    static = await page.evaluate(STATIC_JS, fid)
-    if not (static["loaded"] and static["alt"] and static["alt"] == static["label"]):
-        problems.append(f"{where}: static image or alt text missing: {static}")
-    if static["img"] != "none" or static["plot"] == "none" or len(static["caption"]) < 40:
-        problems.append(f"{where}: on screen, the plot shows and the static image does not")
-
-    # drag to turn: the camera moves
-    box = await plot.bounding_box()
-    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.45
-    await page.mouse.move(cx, cy)
-    await page.mouse.down()
-    await page.mouse.move(cx + 150, cy + 40)  # one step: each redraws the scene, in software
-    await page.mouse.up()
-    await page.evaluate(CAMERA_MOVED_JS, [fid, before["eye"], False, WAIT_MS])
-    turned = await page.evaluate(FIGURE_STATE_JS, [fid, ["eye"]])
-    if np.allclose(turned["eye"], before["eye"], atol=1e-3):
-        problems.append(f"{where}: dragging did not turn the figure (eye {turned['eye']})")
-    # scroll to zoom: the camera's distance changes
-    await page.mouse.wheel(0, -400)
-    await page.evaluate(CAMERA_MOVED_JS, [fid, turned["eye"], True, WAIT_MS])
-    zoomed = await page.evaluate(FIGURE_STATE_JS, [fid, ["eye", "data"]])
-    if np.isclose(np.linalg.norm(zoomed["eye"]), np.linalg.norm(turned["eye"]), rtol=1e-3):
-        problems.append(f"{where}: scrolling did not zoom (eye {zoomed['eye']})")
-
-    # the slider: a click on its rail moves it to another step, and the drawn data change to
-    # those of the step's frame in the page's figure JSON
-    rail = await page.locator(f"#{fid} .slider-rail-rect").bounding_box()
-    target = 0.9 if before["active"] < before["steps"] / 2 else 0.1
-    await page.mouse.click(rail["x"] + target * rail["width"], rail["y"] + rail["height"] / 2)
-    await page.evaluate(SLIDER_MOVED_JS, [fid, before["active"], WAIT_MS])
-    moved = await page.evaluate(FIGURE_STATE_JS, [fid, ["active", "data"]])
-    if moved["active"] == before["active"]:
-        problems.append(f"{where}: the slider did not move (step {moved['active']})")
-    elif moved["data"] == zoomed["data"]:
-        problems.append(f"{where}: the slider moved but the figure's data did not change")
-    else:
-        step = figure_spec(rel, name)["frames"][moved["active"]]
-        for index, trace in zip(step["traces"], step["data"], strict=True):
-            shown = np.array(moved["data"][index], dtype=float)
-            if not np.allclose(shown, xyz(trace).T, equal_nan=True):
-                problems.append(f"{where}: trace {index} is not the slider's frame")
-
-    # printed: the static image instead of the canvas
-    await page.emulate_media(media="print")
-    printed = await page.evaluate(STATIC_JS, fid)
-    await page.emulate_media(media="screen")
-    if printed["img"] == "none" or printed["plot"] != "none":
-        problems.append(f"{where}: printed, the static image does not replace the plot")
-    await page.mouse.move(0, 0)  # off the figure: no hover label left on the page
-    return problems
-
-
-async def drawn_colours(page: Page, plot: Locator, path: Path, timeout: float = 30.0) -> int:
-    """The distinct colours of a screenshot of the plot (saved to `path`), taken again until
-    there are MIN_COLOURS or `timeout` seconds have passed (the scene's first frames)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        colours = distinct_colours(await plot.screenshot(path=str(path)))
-        if colours >= MIN_COLOURS or time.monotonic() > deadline:
-            return colours
-        await page.wait_for_timeout(200)
 
 
 CACHED_PAGE = """\
