@@ -14,6 +14,7 @@ layout), which that module leaves to this one. Screenshots: tests/artifacts/figu
 
 from __future__ import annotations
 
+import functools
 import gzip
 import io
 import time
@@ -293,12 +294,19 @@ def test_figures_in_headless_chromium(server: str) -> None:
     assert not problems, "\n".join(problems[:40])
 
 
+@functools.cache
+def gzip_size(path: Path) -> int:
+    """The size of `path` as a web server sends it compressed (gzip, level 6): once a file
+    (plotly.js and MathJax are loaded by every figure page)."""
+    return len(gzip.compress(path.read_bytes(), 6))
+
+
 def page_weight(rel: str, urls: list[str], server: str) -> list[str]:
     """The page's HTML and everything it loaded, in bytes gzip-compressed, under PAGE_LIMIT."""
     files = {HTML / unquote(urlsplit(u).path).lstrip("/") for u in urls if u.startswith(server)}
     files = {f for f in files if f.is_file()}
     raw = sum(f.stat().st_size for f in files)
-    sent = sum(len(gzip.compress(f.read_bytes(), 6)) for f in files)
+    sent = sum(gzip_size(f) for f in files)
     print(f"{rel}: html {(HTML / rel).stat().st_size} B, loads {raw} B ({sent} B gzip)")
     problems = []
     if (HTML / rel).stat().st_size >= PAGE_LIMIT:
