@@ -99,17 +99,12 @@ lint: $(STAMP)
 
 # OPENBLAS_NUM_THREADS=1, as for the book's kernels (and in the grading sandbox): two test workers
 # on two cores, each with OpenBLAS's thread pool, would compete for the cores at every product.
-# PYTHONDONTWRITEBYTECODE emptied (off): the suite starts a few hundred Python processes that
-# import the grader's modules (commands, grading workers), and pytest rewrites the test modules
-# once for both workers; without bytecode files each process compiles them all again.
-TEST_ENV := OPENBLAS_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE=
-
 test: $(STAMP) debs lint book
-	$(TEST_ENV) $(PY) -m pytest $(PYTEST_FLAGS)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest $(PYTEST_FLAGS)
 
 # The fast tier: lint and the tests not marked slow (no book build, no sandboxed kernel).
 check: $(STAMP) lint
-	$(TEST_ENV) $(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
 
 release: $(STAMP)
 	$(PY) -m grader.course release $(ASSIGNMENT)
