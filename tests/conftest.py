@@ -26,24 +26,24 @@ from tests.postgres import Cluster, PostgresMissingError, running_cluster
 SLOW_MODULES = {"test_book.py", "test_derivations.py", "test_sandbox.py"}
 BATCH_GROUP = "batch"  # the xdist group of the modules that read the fixture batch
 # the longest modules (and the batch's group), longest first, as --durations measured them on
-# a fresh clone (2026-12-20, idle, 896 tests: the batch's group, e2e, report and PostgreSQL,
-# about 185 s; the hub in a browser 130 s; the adversarial batch 120 s; the parallel module
-# 110 s; the book in Chromium 75 s; its interactive figures 65 s; the derivations' false claims
-# 50 s; the exchange 40 s; the sandbox 40 s). A module left out runs after these, so a new one
-# of a minute or more belongs here.
+# a fresh clone (2026-12-20, idle, 902 tests: the batch's group, e2e, report and PostgreSQL,
+# about 170-190 s; the hub in a browser 115-120 s; the adversarial batch 80-90 s; the book in
+# Chromium 65 s; its interactive figures 50-60 s; the parallel module 60 s; the exchange and the
+# sandbox about 30 s each; the load test 15-25 s). A module left out runs after these, so a new
+# one of half a minute or more belongs here.
 LONGEST_FIRST = (
     BATCH_GROUP,
     "test_hub.py",
     "test_grading_adversarial.py",
-    "test_grading_parallel.py",
     "test_book.py",
     "test_book_figures.py",
-    "test_derivations.py",
+    "test_grading_parallel.py",
     "test_grading_exchange.py",
     "test_sandbox.py",
     "test_grading_load.py",
     "test_assignments_release.py",
     "test_bench_smoke.py",
+    "test_derivations.py",
 )
 
 
