@@ -327,11 +327,27 @@ time.sleep(30)
 """
 
 
+def bare_run(course, stage: Path, jobs: int, started, keep_workers: bool, on_done):
+    """``autograde.Run`` without a gradebook (nothing is committed)."""
+    import threading
+
+    run = autograde.Run.__new__(autograde.Run)
+    run.course, run.assignment, run.jobs, run.on_done = course, "a", jobs, on_done
+    run.idle, run.keep_workers = list(started), keep_workers
+    run.main = SimpleNamespace(dispose=lambda: None)
+    run.lock, run.report_lock, run.ready = threading.Lock(), threading.Lock(), threading.Event()
+    run.ready.set()
+    run.grading, run.stage = "hash", stage
+    stage.mkdir()
+    run.template = stage / "template.db"
+    run.template.write_bytes(b"")
+    return run
+
+
 def test_a_run_reports_no_outcome_before_its_meanwhile_and_ends_its_idle_worker(
     tmp_path: Path,
 ) -> None:
     import subprocess
-    import threading
     import time
 
     course = course_stub(tmp_path)
@@ -345,17 +361,14 @@ def test_a_run_reports_no_outcome_before_its_meanwhile_and_ends_its_idle_worker(
         bufsize=1,
     )
     happened: list[str] = []
-    run = autograde.Run.__new__(autograde.Run)  # without a gradebook: nothing is committed
-    run.course, run.assignment, run.jobs = course, "a", 1
-    run.on_done = lambda outcome: happened.append(f"{outcome.student}: {outcome.reason}")
-    run.idle, run.keep_workers = [worker], False
-    run.main = SimpleNamespace(dispose=lambda: None)
-    run.lock, run.report_lock, run.ready = threading.Lock(), threading.Lock(), threading.Event()
-    run.ready.set()
-    run.grading, run.stage = "hash", tmp_path / "stage"
-    run.stage.mkdir()
-    run.template = run.stage / "template.db"
-    run.template.write_bytes(b"")
+    run = bare_run(
+        course,
+        tmp_path / "stage",
+        1,
+        [worker],
+        False,
+        lambda outcome: happened.append(f"{outcome.student}: {outcome.reason}"),
+    )
 
     def meanwhile() -> None:
         time.sleep(1.0)  # the worker has answered for s1 long before this returns
@@ -374,23 +387,6 @@ def test_a_run_reports_no_outcome_before_its_meanwhile_and_ends_its_idle_worker(
 LINKED_FAKE_WORKER = (
     "import ctypes, signal\nctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)\n" + FAKE_WORKER
 )
-
-
-def bare_run(course, stage: Path, jobs: int, started, keep_workers: bool, on_done):
-    """``autograde.Run`` without a gradebook (nothing is committed)."""
-    import threading
-
-    run = autograde.Run.__new__(autograde.Run)
-    run.course, run.assignment, run.jobs, run.on_done = course, "a", jobs, on_done
-    run.idle, run.keep_workers = list(started), keep_workers
-    run.main = SimpleNamespace(dispose=lambda: None)
-    run.lock, run.report_lock, run.ready = threading.Lock(), threading.Lock(), threading.Event()
-    run.ready.set()
-    run.grading, run.stage = "hash", stage
-    stage.mkdir()
-    run.template = stage / "template.db"
-    run.template.write_bytes(b"")
-    return run
 
 
 def test_the_workers_of_one_run_grade_the_next_runs_submissions(
