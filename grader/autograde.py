@@ -482,16 +482,13 @@ class Run:
         errors: list[BaseException] = []
         workers: set[subprocess.Popen] = set()
         # A worker gets SIGKILL when the thread that started it ends (PR_SET_PDEATHSIG, see
-        # _end_with_parent): the workers a run may leave to the next are started here, in the
-        # caller's thread; one that a slot starts to replace a dead worker ends with its slot.
+        # _end_with_parent): the slots' workers are started here, in the caller's thread, so
+        # that they may outlive the run (keep_workers); one that a slot starts to replace a
+        # dead worker ends with its slot.
+        with (self.stage / "worker.log").open("a") as log:
+            while len(self.idle) < min(self.jobs, len(students)):
+                self.idle.append(start_worker(self.course.root, log))
         lasting = set(self.idle)
-        if self.keep_workers:
-            wanted = min(self.jobs, len(students)) - len(self.idle)
-            log = (self.stage / "worker.log").open("a")
-            with log:
-                for _ in range(max(wanted, 0)):
-                    self.idle.append(start_worker(self.course.root, log))
-            lasting.update(self.idle)
 
         def slot(number: int) -> None:
             worker: subprocess.Popen | None = None
