@@ -77,10 +77,12 @@ BOOK_NOTEBOOKS := $(wildcard $(BOOK_FIRST)) $(shell grep -c '^```{code-cell}' $(
 # jcache and jupyter-book run through book/_ext/book_tool.py: without compiling the grammars of
 # rfc3987-syntax at import (seconds per process, for two string formats nothing here checks), and
 # with the executor's pool handing out one notebook at a time (in the order above). With
-# OPENBLAS_NUM_THREADS=1 the kernels (two at a time, one per core) run OpenBLAS on one thread:
-# with its default thread pool each small matrix product (SciPy's expm of a 4 x 4 matrix, ...)
-# wakes threads that compete with the other kernel, tens of times slower on a busy machine.
-BOOK_RUN := OPENBLAS_NUM_THREADS=1 $(PY) book/_ext/book_tool.py
+# ONE_BLAS_THREAD the kernels (two at a time, one per core) run OpenBLAS on one thread: with its
+# default thread pool each small matrix product (SciPy's expm of a 4 x 4 matrix, ...) wakes
+# threads that compete with the other kernel (or test worker), tens of times slower on a busy
+# machine. The tests run with it too; the grading sandbox sets it for its kernels itself.
+ONE_BLAS_THREAD := OPENBLAS_NUM_THREADS=1
+BOOK_RUN := $(ONE_BLAS_THREAD) $(PY) book/_ext/book_tool.py
 
 book: $(STAMP)
 	@mkdir -p $(BOOK_CACHE)
@@ -97,14 +99,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check solutions tests grader bench
 
-# OPENBLAS_NUM_THREADS=1, as for the book's kernels (and in the grading sandbox): two test workers
-# on two cores, each with OpenBLAS's thread pool, would compete for the cores at every product.
 test: $(STAMP) debs lint book
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest $(PYTEST_FLAGS)
+	$(ONE_BLAS_THREAD) $(PY) -m pytest $(PYTEST_FLAGS)
 
 # The fast tier: lint and the tests not marked slow (no book build, no sandboxed kernel).
 check: $(STAMP) lint
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
+	$(ONE_BLAS_THREAD) $(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
 
 release: $(STAMP)
 	$(PY) -m grader.course release $(ASSIGNMENT)
