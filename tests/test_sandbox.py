@@ -5,6 +5,7 @@ grader/sandbox/nbgrader_config.py. Requires bubblewrap (`make debs`)."""
 from __future__ import annotations
 
 import ast
+import contextlib
 import importlib.util
 import json
 import os
@@ -499,17 +500,27 @@ def test_launcher_rejects_tcp_transport(tmp_path: Path) -> None:
     assert "expected 'ipc'" in result.stderr
 
 
-@pytest.mark.parametrize("delay", [0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0, "running"])
-def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, delay) -> None:
-    """SIGTERM (what the launcher gets when the grading process dies) while it sets up, starts
-    or runs the sandbox (``running``: once the kernel listens on its five sockets): it ends,
-    and no process of its sandbox and none of its scratch files are left."""
-    runtime = Path(tempfile.mkdtemp(prefix="sandbox-stop-"))
+@contextlib.contextmanager
+def launcher_files(tmp_path: Path, name: str) -> Iterator[tuple[Path, Path, Path]]:
+    """A launcher's runtime folder (removed after), its working folder (a submission's) and
+    its connection file (ipc, into the runtime folder)."""
+    runtime = Path(tempfile.mkdtemp(prefix=f"sandbox-{name}-"))
     work = tmp_path / "submitted" / "alice" / "so3-exp-log"
     work.mkdir(parents=True)
     try:
         connection = runtime / "kernel.json"
         _write_connection(connection, "ipc", str(runtime / "kernel"))
+        yield runtime, work, connection
+    finally:
+        shutil.rmtree(runtime, ignore_errors=True)
+
+
+@pytest.mark.parametrize("delay", [0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0, "running"])
+def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, delay) -> None:
+    """SIGTERM (what the launcher gets when the grading process dies) while it sets up, starts
+    or runs the sandbox (``running``: once the kernel listens on its five sockets): it ends,
+    and no process of its sandbox and none of its scratch files are left."""
+    with launcher_files(tmp_path, "stop") as (runtime, work, connection):
         launcher = subprocess.Popen(
             [sys.executable, str(LAUNCHER), "-f", str(connection)],
             cwd=work,
@@ -539,8 +550,6 @@ def test_a_launcher_told_to_stop_at_any_moment_leaves_nothing(tmp_path: Path, de
         assert wait_until(lambda: not left(), 30), left()
         scratch = list(Path(tempfile.gettempdir()).glob(f"grader-sandbox-{launcher.pid}-*"))
         assert not scratch, scratch
-    finally:
-        shutil.rmtree(runtime, ignore_errors=True)
 
 
 def test_a_launcher_whose_grading_process_died_before_it_ran_starts_nothing(
@@ -548,14 +557,9 @@ def test_a_launcher_whose_grading_process_died_before_it_ran_starts_nothing(
 ) -> None:
     """The process that launched the kernel (jupyter_client's ``JPY_PARENT_PID``) is gone when
     the launcher starts (so its parent is another): it says so and starts no sandbox."""
-    runtime = Path(tempfile.mkdtemp(prefix="sandbox-orphan-"))
-    work = tmp_path / "submitted" / "alice" / "so3-exp-log"
-    work.mkdir(parents=True)
     gone = subprocess.Popen(["true"])
     gone.wait()
-    try:
-        connection = runtime / "kernel.json"
-        _write_connection(connection, "ipc", str(runtime / "kernel"))
+    with launcher_files(tmp_path, "orphan") as (runtime, work, connection):
         result = subprocess.run(
             [sys.executable, str(LAUNCHER), "-f", str(connection)],
             cwd=work,
@@ -567,20 +571,13 @@ def test_a_launcher_whose_grading_process_died_before_it_ran_starts_nothing(
         assert result.returncode == 2, result.stderr
         assert "the grading process ended before the kernel started" in result.stderr
         assert not list(runtime.glob("kernel-*"))  # no link to a socket: nothing was started
-    finally:
-        shutil.rmtree(runtime, ignore_errors=True)
 
 
 def test_the_launcher_ends_a_kernel_at_its_wall_clock_limit(tmp_path: Path) -> None:
     """A kernel that outlives GRADER_SANDBOX_WALL_SECONDS (here an idle one, with no client) is
     ended by its launcher, which says why on stderr and in the status file beside the
     connection file; nothing of the sandbox is left."""
-    runtime = Path(tempfile.mkdtemp(prefix="sandbox-wall-"))
-    work = tmp_path / "submitted" / "alice" / "so3-exp-log"
-    work.mkdir(parents=True)
-    try:
-        connection = runtime / "kernel.json"
-        _write_connection(connection, "ipc", str(runtime / "kernel"))
+    with launcher_files(tmp_path, "wall") as (runtime, work, connection):
         started = time.monotonic()
         launcher = subprocess.Popen(
             [sys.executable, str(LAUNCHER), "-f", str(connection)],
@@ -600,8 +597,6 @@ def test_the_launcher_ends_a_kernel_at_its_wall_clock_limit(tmp_path: Path) -> N
         assert status["findings"] == [{"kind": "sandbox_wall_time", "text": text}]
         assert not list(Path(tempfile.gettempdir()).glob(f"grader-sandbox-{launcher.pid}-*"))
         assert not list(runtime.glob("kernel-*"))  # the links to the sockets
-    finally:
-        shutil.rmtree(runtime, ignore_errors=True)
 
 
 # Every mount the kernel may write to, from its /proc/self/mountinfo: beside /proc, /dev/pts and
